@@ -1,0 +1,113 @@
+"""Rollout throughput: dexwarp's rapier engine against MuJoCo on the same scenes and plans.
+
+Both engines run the same episodes (``dexwarp_rs.crosscheck.make_scenario``: GraspM3 replays when the data
+folder is there, else the built-in shapes with scripted grasps) with fixed-length episodes (no early stop):
+2 + 120 warm-up + 6 × plan-length physics steps each. A "physics step" is 1/120 s of simulated time in both
+engines, so steps per second compare simulated seconds per wall second; MuJoCo subdivides each into
+``crosscheck.MJ_SUBSTEPS`` steps of 1/720 s (its own ``mj_step`` count is printed separately).
+
+Printed: physics steps per second per core and episodes per second for both (one thread each; MuJoCo is
+``mj_step`` in a Python loop with the per-step effort clamp, its model compilation timed apart), dexwarp's
+scaling from 1 to all cores (``num_threads``), its end-to-end episodes/s with early termination on all cores,
+and, last, ``ratio dexwarp/mujoco per core: X.XX``.
+
+Usage: python benchmarks/rollout_bench.py [--episodes 8] [--mujoco-episodes 8] [--threads 1,2] [...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--episodes", type=int, default=8, help="dexwarp episodes per measurement (default 8)")
+    parser.add_argument("--mujoco-episodes", type=int, default=None,
+                        help="MuJoCo episodes (default: the same as --episodes; they are slower to build)")
+    parser.add_argument("--threads", help="comma-separated thread counts for the scaling run (default 1..all cores)")
+    parser.add_argument("--hand")
+    parser.add_argument("--meshdata")
+    parser.add_argument("--trajectories")
+    parser.add_argument("--objects", help="comma-separated object names")
+    parser.add_argument("--profile", choices=("physical", "challenge"), default="physical")
+    args = parser.parse_args(argv)
+
+    from dexwarp_rs import crosscheck
+
+    cores = os.cpu_count() or 1
+    threads = [int(t) for t in args.threads.split(",")] if args.threads else list(range(1, cores + 1))
+    if args.episodes < 1 or any(t < 1 for t in threads):
+        raise SystemExit("--episodes and --threads must be positive")
+    n_mj = args.mujoco_episodes or args.episodes
+    names = [n.strip() for n in args.objects.split(",")] if args.objects else None
+    scenario = crosscheck.make_scenario(hand=args.hand, meshdata=args.meshdata, trajectories=args.trajectories,
+                                        object_names=names, max_episodes=max(args.episodes, n_mj),
+                                        profile=args.profile)
+    episodes = scenario.episodes[: args.episodes]
+    batch = scenario.batch(episodes)
+    print(f"scenes: {scenario.source}; {len(episodes)} dexwarp / {min(n_mj, len(scenario.episodes))} MuJoCo "
+          f"episodes; hand: {scenario.hand_label}; profile: {args.profile}; {cores} cores")
+
+    # dexwarp, one thread, fixed length
+    scenario.engine.rollout(scenario.batch(episodes[:1]), num_threads=1)  # warm caches
+    res, t_dw = _timed(lambda: scenario.engine.rollout(batch, early_stop=False, num_threads=1))
+    steps_dw = int(np.sum(res["steps"]))
+    sps_dw = steps_dw / t_dw
+    print(f"dexwarp (1 thread): {steps_dw} physics steps in {t_dw:.2f} s: {sps_dw:,.0f} steps/s per core, "
+          f"{len(episodes) / t_dw:.2f} episodes/s")
+
+    # MuJoCo, one thread, fixed length
+    mj_eps = scenario.episodes[:n_mj]
+    t_build = t_sim = 0.0
+    steps_mj = substeps_mj = 0
+    from dexwarp_rs import data
+
+    for e in mj_eps:
+        scene, tb = _timed(lambda: crosscheck.mujoco_scene(scenario.hand_desc, scenario.task_config,
+                                                           scenario.objects, e))
+        min_z = float(data.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale))
+        r, ts = _timed(lambda: crosscheck.run_episode(scene, e.reset_command, e.plan, spawn_min_z=min_z,
+                                                      rotation=e.rotation))
+        t_build += tb
+        t_sim += ts
+        steps_mj += int(r["steps"])
+        substeps_mj += int(r["mj_steps"])
+    sps_mj = steps_mj / t_sim
+    print(f"MuJoCo (1 thread): {steps_mj} physics steps ({substeps_mj} mj_step of "
+          f"{scenario.task_config['timing']['physics_dt'] / crosscheck.MJ_SUBSTEPS * 1e3:.3f} ms) in {t_sim:.2f} s: "
+          f"{sps_mj:,.0f} steps/s per core ({substeps_mj / t_sim:,.0f} mj_step/s, "
+          f"{t_sim / substeps_mj * 1e6:.1f} µs each), {len(mj_eps) / t_sim:.2f} episodes/s; "
+          f"+ model compilation {t_build / len(mj_eps) * 1e3:.0f} ms per episode "
+          f"({len(mj_eps) / (t_sim + t_build):.2f} episodes/s with it)")
+
+    # dexwarp scaling
+    base = None
+    for k in threads:
+        _, t = _timed(lambda: scenario.engine.rollout(batch, early_stop=False, num_threads=k))
+        eps = len(episodes) / t
+        base = base or eps
+        print(f"dexwarp {k} thread(s): {eps:.2f} episodes/s ({eps / base:.2f}× of 1 thread, "
+              f"{steps_dw / t:,.0f} steps/s)")
+
+    # dexwarp end to end, early termination, all cores
+    res_es, t_es = _timed(lambda: scenario.engine.rollout(batch, early_stop=True, num_threads=max(threads)))
+    print(f"dexwarp end-to-end with early stop ({max(threads)} threads): {len(episodes) / t_es:.2f} episodes/s "
+          f"({int(np.sum(res_es['steps']))} of {steps_dw} physics steps simulated)")
+
+    print(f"ratio dexwarp/mujoco per core: {sps_dw / sps_mj:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

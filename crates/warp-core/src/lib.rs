@@ -1,0 +1,22 @@
+//! dexwarp core: warp one grasp-and-lift demonstration with a 12-D action and replay the warped plan
+//! on a simulated LinkerHand O6, thousands of episodes in parallel, deterministically.
+//!
+//! Kernels (pure math, `method.md` §1–3): [`euler`], [`demo`], [`warp`], [`plan`].
+//! Physics (the challenge task, `task-spec.md` §12): [`mesh`], [`hand`], [`object`], [`task`], [`scene`], [`rollout`].
+
+pub mod error;
+
+pub mod euler;
+pub mod demo;
+pub mod warp;
+pub mod plan;
+pub mod parallel;
+
+pub mod mesh;
+pub mod hand;
+pub mod object;
+pub mod task;
+pub mod scene;
+pub mod rollout;
+
+pub use error::{Error, Result};

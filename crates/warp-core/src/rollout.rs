@@ -1,0 +1,413 @@
+//! Episodes of the grasp-and-lift task: [`Episode`] in, [`EpisodeResult`] out, thousands at a time.
+//!
+//! **Protocol** (task-spec §6, §12.5–6; docs/architecture.md): a fresh world with the hand joints at the
+//! reset targets (wrist z + 0.0025) and zero velocity → `timing.steps_before_object` physics steps (one
+//! Isaac `simulate`) → the object placed at (0, 0, 0.6 − min_z + 0.005) with its rotation →
+//! `timing.warmup_steps` steps holding the reset targets → **control step 0**: the observation (palm pose,
+//! object pose, settled position) and the first success-latch update → for each plan frame k = 1..L: the
+//! frame's 17 PD targets for `timing.steps_per_control` physics steps, then the latch update (§8) and the
+//! lift statistics → at plan end, `held` (lift ≥ 0.20 m and touching the hand).
+//!
+//! - `success` is the latch after the last control step (what the challenge's demo filter checks, §7.3);
+//!   `success_step` the first control step at which it was set (0 = already after the warm-up).
+//! - Lifts are object-origin z minus the settled z (control step 0).
+//! - **Divergence**: a non-finite state, a speed beyond `config.divergence`, or a panic inside rapier (each
+//!   episode runs under `catch_unwind`) ends that episode only, with status [`Status::Diverged`] and a
+//!   reason; its outcome fields are false / NaN (a diverged world says nothing about the grasp), what was
+//!   measured before (the warm-up observation, the trace so far) is kept.
+//! - **Early stop** (optional, off by default): the rule of [`crate::task::EarlyStop`]; `steps` tells how
+//!   far an episode ran, and the final fields describe the state where it stopped.
+//! - **Determinism**: each episode is one single-threaded world built from the same template, so results
+//!   are bitwise identical for any thread count and across runs; rayon runs episodes, not steps.
+//! - **Memory**: each world is dropped at the end of its episode; a batch keeps only its results.
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Matrix3};
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::euler::{check_rotation_matrix, quat_to_xyzw};
+use crate::hand::{HandDescription, HandContext, HandModel, NUM_COMMANDS, NUM_JOINTS};
+use crate::object::ObjectSet;
+use crate::parallel;
+use crate::scene::{ObjectParams, Scene, SceneTemplate};
+use crate::task::TaskConfig;
+
+/// One episode: which object, how it is scaled, rotated and weighted, where the hand starts, and the
+/// plan (absolute 12-D commands, one per control step).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    /// Id from [`Engine::register_object`].
+    pub object_id: usize,
+    /// Uniform scale of the normalised mesh (`obj_scale`, §5.1).
+    pub scale: f64,
+    /// Object rotation, mesh frame → world (`obj_rotmat`, §5.3).
+    pub rotation: Matrix3<f64>,
+    /// The reset pose as a 12-D command (frame 0 of a trajectory, §6).
+    pub reset_command: [f64; NUM_COMMANDS],
+    /// One 12-D command per control step.
+    pub plan: Vec<[f64; NUM_COMMANDS]>,
+    /// Object mass, kg.
+    pub mass: f64,
+    /// Object friction coefficient.
+    pub friction: f64,
+}
+
+/// Outcome class of an episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Status {
+    Ok = 0,
+    Diverged = 1,
+}
+
+/// Per-control-step record of one episode (rows 0..=L: after the warm-up, then after each plan frame).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trace {
+    /// Hand base link pose: position, quaternion xyzw.
+    pub palm_pose: Vec<[f64; 7]>,
+    /// Object root pose: position, quaternion xyzw.
+    pub obj_pose: Vec<[f64; 7]>,
+    /// The 17 joint positions (Isaac order).
+    pub joint_pos: Vec<[f64; NUM_JOINTS]>,
+}
+
+/// What an episode did (docs/architecture.md "rollout result keys").
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeResult {
+    /// The challenge's latched success flag after the last control step (§8).
+    pub success: bool,
+    /// At plan end the object is ≥ `criteria.held_min_lift` above its settled height and touches the hand.
+    pub held: bool,
+    /// First control step at which the latch was set, −1 if never.
+    pub success_step: i64,
+    /// Largest object lift over the control steps.
+    pub max_lift: f64,
+    /// Object lift after the last control step.
+    pub final_lift: f64,
+    /// Object position after the warm-up.
+    pub settled_pos: [f64; 3],
+    pub final_obj_pos: [f64; 3],
+    /// xyzw.
+    pub final_obj_quat: [f64; 4],
+    /// Hand base link pose after the warm-up (position, quaternion xyzw).
+    pub palm_pose0: [f64; 7],
+    /// Object pose after the warm-up (position, quaternion xyzw).
+    pub obj_pose0: [f64; 7],
+    /// Physics steps simulated.
+    pub steps: u64,
+    pub status: Status,
+    /// Why the episode diverged ("" when ok).
+    pub status_reason: String,
+    /// Present for recorded episodes.
+    pub trace: Option<Trace>,
+}
+
+impl EpisodeResult {
+    fn pending() -> EpisodeResult {
+        EpisodeResult {
+            success: false,
+            held: false,
+            success_step: -1,
+            max_lift: f64::NAN,
+            final_lift: f64::NAN,
+            settled_pos: [f64::NAN; 3],
+            final_obj_pos: [f64::NAN; 3],
+            final_obj_quat: [f64::NAN; 4],
+            palm_pose0: [f64::NAN; 7],
+            obj_pose0: [f64::NAN; 7],
+            steps: 0,
+            status: Status::Ok,
+            status_reason: String::new(),
+            trace: None,
+        }
+    }
+
+    /// Marks the episode diverged: outcomes false / NaN, observations and trace kept.
+    fn diverge(&mut self, reason: String) {
+        self.status = Status::Diverged;
+        self.status_reason = reason;
+        self.success = false;
+        self.held = false;
+        self.success_step = -1;
+        self.max_lift = f64::NAN;
+        self.final_lift = f64::NAN;
+        self.final_obj_pos = [f64::NAN; 3];
+        self.final_obj_quat = [f64::NAN; 4];
+    }
+}
+
+/// Position and xyzw quaternion of a pose.
+pub fn pose7(p: &Isometry3<f64>) -> [f64; 7] {
+    let t = p.translation.vector;
+    let q = quat_to_xyzw(&p.rotation);
+    [t.x, t.y, t.z, q[0], q[1], q[2], q[3]]
+}
+
+/// How a batch is rolled out.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RolloutOptions {
+    /// Per episode: record its trace. Empty = record none; otherwise one flag per episode.
+    pub record: Vec<bool>,
+    /// Stop an episode once its outcome is decided ([`crate::task::EarlyStop`]).
+    pub early_stop: bool,
+    /// Rayon threads (None = all cores); results do not depend on it.
+    pub num_threads: Option<usize>,
+}
+
+/// The traces of a batch stacked into dense row-major arrays (for the Python bindings).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TraceBatch {
+    /// Episode index of each recorded trace (R).
+    pub index: Vec<usize>,
+    /// S = the longest trace (control steps including step 0); shorter ones are padded with NaN rows.
+    pub steps: usize,
+    /// R × S × 7.
+    pub palm_pose: Vec<f64>,
+    /// R × S × 7.
+    pub obj_pose: Vec<f64>,
+    /// R × S × 17.
+    pub joint_pos: Vec<f64>,
+}
+
+/// Stacks the traces of `results` (module docs of [`TraceBatch`]).
+pub fn stack_traces(results: &[EpisodeResult]) -> TraceBatch {
+    let traced: Vec<(usize, &Trace)> = results.iter().enumerate().filter_map(|(i, r)| r.trace.as_ref().map(|t| (i, t))).collect();
+    let steps = traced.iter().map(|(_, t)| t.palm_pose.len()).max().unwrap_or(0);
+    fn pad<const W: usize>(rows: &[[f64; W]], steps: usize, out: &mut Vec<f64>) {
+        for r in rows {
+            out.extend_from_slice(r);
+        }
+        out.extend(std::iter::repeat_n(f64::NAN, (steps - rows.len()) * W));
+    }
+    let mut b = TraceBatch { index: Vec::new(), steps, palm_pose: Vec::new(), obj_pose: Vec::new(), joint_pos: Vec::new() };
+    for (i, t) in traced {
+        b.index.push(i);
+        pad(&t.palm_pose, steps, &mut b.palm_pose);
+        pad(&t.obj_pose, steps, &mut b.obj_pose);
+        pad(&t.joint_pos, steps, &mut b.joint_pos);
+    }
+    b
+}
+
+/// The rollout engine: one hand, one task configuration, the registered objects.
+pub struct Engine {
+    template: SceneTemplate,
+    objects: ObjectSet,
+}
+
+impl Engine {
+    /// An engine for `hand` under `config`.
+    pub fn new(hand: HandModel, config: TaskConfig) -> Result<Engine> {
+        Ok(Engine { template: SceneTemplate::new(Arc::new(hand), &config)?, objects: ObjectSet::new() })
+    }
+
+    /// An engine for the hand URDF at `path`, built with `config.hand_model`.
+    pub fn from_urdf(path: impl AsRef<std::path::Path>, config: TaskConfig) -> Result<Engine> {
+        config.validate()?;
+        let hand = HandModel::from_urdf(path, &config.hand_model)?;
+        Engine::new(hand, config)
+    }
+
+    pub fn config(&self) -> &TaskConfig {
+        self.template.config()
+    }
+
+    pub fn hand(&self) -> &HandModel {
+        self.template.hand()
+    }
+
+    pub fn template(&self) -> &SceneTemplate {
+        &self.template
+    }
+
+    pub fn objects(&self) -> &ObjectSet {
+        &self.objects
+    }
+
+    /// Registers an object (see [`ObjectSet::register`]; pieces simplified to `config.object.hull_budget`).
+    pub fn register_object(
+        &mut self,
+        name: &str,
+        pieces: &[Vec<nalgebra::Point3<f64>>],
+        surface_points: &[nalgebra::Point3<f64>],
+    ) -> Result<usize> {
+        let budget = self.config().object.hull_budget;
+        self.objects.register(name, pieces, surface_points, budget)
+    }
+
+    /// The hand exactly as simulated (docs/architecture.md `describe_hand()`).
+    pub fn describe_hand(&self) -> HandDescription {
+        let s = &self.config().scene;
+        let h = &self.config().hand;
+        let mut description = self.hand().describe(&HandContext {
+            root_pos: s.hand_root.into(),
+            wrist_offset: s.wrist_offset(),
+            link_linear_damping: h.link_linear_damping,
+            link_angular_damping: h.link_angular_damping,
+        });
+        if !self.config().quirks.drive_effort_limits {
+            for j in &mut description.joints {
+                j.max_force = f64::MAX;
+            }
+        }
+        description
+    }
+
+    fn validate(&self, episodes: &[Episode], with_plans: bool) -> Result<()> {
+        let finite = |name: String, v: &[f64]| -> Result<()> {
+            match v.iter().position(|x| !x.is_finite()) {
+                None => Ok(()),
+                Some(c) => Err(Error::arg(name, format!("column {c} is not finite ({})", v[c]))),
+            }
+        };
+        for (i, e) in episodes.iter().enumerate() {
+            self.objects.get(e.object_id, &format!("object_id[{i}]"))?;
+            if !(e.scale.is_finite() && e.scale > 0.0) {
+                return Err(Error::arg(format!("scale[{i}]"), format!("must be finite and > 0, got {}", e.scale)));
+            }
+            check_rotation_matrix(&format!("rotation[{i}]"), &e.rotation)?;
+            finite(format!("reset_command[{i}]"), &e.reset_command)?;
+            if !(e.mass.is_finite() && e.mass > 0.0) {
+                return Err(Error::arg(format!("mass[{i}]"), format!("must be finite and > 0, got {}", e.mass)));
+            }
+            if !(e.friction.is_finite() && e.friction >= 0.0) {
+                return Err(Error::arg(format!("friction[{i}]"), format!("must be finite and ≥ 0, got {}", e.friction)));
+            }
+            if with_plans {
+                for (k, frame) in e.plan.iter().enumerate() {
+                    finite(format!("plans[{i}][{k}]"), frame)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Reset + warm-up only (plans ignored): the observation fields of each result (`palm_pose0`,
+    /// `obj_pose0`, `settled_pos`), its `status` and `steps`.
+    pub fn observe(&self, episodes: &[Episode], num_threads: Option<usize>) -> Result<Vec<EpisodeResult>> {
+        self.validate(episodes, false)?;
+        parallel::install(num_threads, || episodes.par_iter().map(|e| self.run_guarded(e, 0, false, false)).collect())
+    }
+
+    /// Rolls out every episode (module docs). Errors (bad input) come before any simulation; divergence is
+    /// a per-episode status, never an error.
+    pub fn rollout(&self, episodes: &[Episode], options: &RolloutOptions) -> Result<Vec<EpisodeResult>> {
+        self.validate(episodes, true)?;
+        if !options.record.is_empty() && options.record.len() != episodes.len() {
+            return Err(Error::arg(
+                "record",
+                format!("expected one flag per episode ({}), got {}", episodes.len(), options.record.len()),
+            ));
+        }
+        let record = |i: usize| options.record.get(i).copied().unwrap_or(false);
+        parallel::install(options.num_threads, || {
+            episodes
+                .par_iter()
+                .enumerate()
+                .map(|(i, e)| self.run_guarded(e, e.plan.len(), record(i), options.early_stop))
+                .collect()
+        })
+    }
+
+    /// One episode under `catch_unwind`: a panic inside rapier becomes status `diverged`.
+    fn run_guarded(&self, e: &Episode, plan_len: usize, record: bool, early_stop: bool) -> EpisodeResult {
+        let mut out = EpisodeResult::pending();
+        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.run(e, plan_len, record, early_stop, &mut out)));
+        match run {
+            Ok(Ok(())) => {}
+            Ok(Err(reason)) => out.diverge(reason),
+            Err(panic) => {
+                let msg = panic
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_else(|| "unknown panic".into());
+                out.diverge(format!("panic inside the physics engine: {msg}"));
+            }
+        }
+        out
+    }
+
+    /// The protocol of the module docs, writing into `out` as it goes (so a divergence keeps what was
+    /// measured). `Err` = diverged, with the reason.
+    fn run(&self, e: &Episode, plan_len: usize, record: bool, early_stop: bool, out: &mut EpisodeResult) -> std::result::Result<(), String> {
+        let tpl = &self.template;
+        let cfg = tpl.config();
+        let crit = &cfg.criteria;
+        let shape = self.objects.get(e.object_id, "object_id").map_err(|err| err.to_string())?;
+        let mut scene = Scene::new(tpl, &tpl.joint_targets(&e.reset_command));
+        let step = |scene: &mut Scene, n: usize, out: &mut EpisodeResult| -> std::result::Result<(), String> {
+            for _ in 0..n {
+                scene.step().map_err(|d| format!("{} (physics step {})", d.0, out.steps + 1))?;
+                out.steps += 1;
+            }
+            Ok(())
+        };
+
+        step(&mut scene, cfg.timing.steps_before_object, out)?;
+        scene.place_object(shape, &e.rotation, &ObjectParams { scale: e.scale, mass: e.mass, friction: e.friction });
+        step(&mut scene, cfg.timing.warmup_steps, out)?;
+
+        // Control step 0: the observation.
+        let obj0 = scene.object_pose();
+        let settled = obj0.translation.vector;
+        out.palm_pose0 = pose7(&scene.palm_pose());
+        out.obj_pose0 = pose7(&obj0);
+        out.settled_pos = settled.into();
+        let mut trace = record.then(Trace::default);
+        let record_row = |scene: &Scene, obj: &Isometry3<f64>, trace: &mut Option<Trace>| {
+            if let Some(t) = trace {
+                t.palm_pose.push(pose7(&scene.palm_pose()));
+                t.obj_pose.push(pose7(obj));
+                t.joint_pos.push(scene.joint_positions());
+            }
+        };
+        record_row(&scene, &obj0, &mut trace);
+        let mut latched = crit.update_latch(false, &obj0.translation.vector.into());
+        let mut success_step = if latched { 0 } else { -1 };
+        let mut max_lift: f64 = 0.0;
+        let mut obj = obj0;
+        let mut quiet = 0;
+
+        for (k, frame) in e.plan.iter().take(plan_len).enumerate() {
+            scene.set_targets(&tpl.joint_targets(frame));
+            let stepped = step(&mut scene, cfg.timing.steps_per_control, out);
+            if let Err(reason) = stepped {
+                out.trace = trace;
+                return Err(reason);
+            }
+            obj = scene.object_pose();
+            let lift = obj.translation.z - settled.z;
+            max_lift = max_lift.max(lift);
+            latched = crit.update_latch(latched, &obj.translation.vector.into());
+            if latched && success_step < 0 {
+                success_step = k as i64 + 1;
+            }
+            record_row(&scene, &obj, &mut trace);
+            if early_stop {
+                let es = &cfg.early_stop;
+                let dropped = max_lift >= es.grasped_lift
+                    && lift < crit.held_min_lift
+                    && scene.object_speed() < es.rest_speed
+                    && !scene.object_touches_hand();
+                quiet = if dropped { quiet + 1 } else { 0 };
+                if quiet >= es.quiet_steps {
+                    break;
+                }
+            }
+        }
+
+        let final_lift = obj.translation.z - settled.z;
+        out.success = latched;
+        out.success_step = success_step;
+        out.max_lift = max_lift;
+        out.final_lift = final_lift;
+        out.final_obj_pos = obj.translation.vector.into();
+        out.final_obj_quat = quat_to_xyzw(&obj.rotation);
+        out.held = crit.held(final_lift, scene.object_touches_hand());
+        out.trace = trace;
+        Ok(())
+    }
+}

@@ -1,0 +1,594 @@
+//! One rapier world per episode (task-spec §12.1–3): gravity −z, the ground, the table, the hand as **one
+//! multibody** and the object as a body of convex pieces.
+//!
+//! What a [`SceneTemplate`] fixes once per engine (shared by every episode): the hand's collider shapes,
+//! joint descriptions, link mass properties and all solver parameters. A [`Scene`] is one world built from
+//! it; it is dropped at the end of its episode.
+//!
+//! Modelling decisions (each traced to rapier-notes "R n" or task-spec "§n"):
+//! - **Hand = one reduced-coordinate multibody**: a fixed root at `scene.hand_root`, six 1-DoF virtual
+//!   wrist joints (prismatic x, y, z, revolute x, y, z: one multi-DoF joint hits `todo!()` or mis-integrates,
+//!   R7), then the finger joints. Each joint's frames put the joint axis on rapier's local X, so
+//!   `body_to_parent = origin · R(axis, q)` exactly as in the URDF.
+//! - **Drives**: ForceBased PD motors (absolute gains, MuJoCo/PhysX semantics; rapier's default
+//!   AccelerationBased scales them by the effective mass), `max_force` = the effort limit (§3.3).
+//!   Coupled joints are independent motors whose target is ratio × the driver's target (§3.3), not
+//!   `add_dof_coupling`.
+//! - **Link damping** (§3.1: every link's velocity decays by 1/(1 + c·dt)): rapier ignores body damping on
+//!   multibody links, so the link damping is projected on the joint space, D = Σ_links Jᵀ diag(c_lin·m,
+//!   c_ang·I) J, and its **diagonal** becomes the multibody's per-DoF (implicit) damping, evaluated once at
+//!   the reset pose. Exact for the prismatic wrist DoFs (c_lin × hand mass ≈ 5.7 N·s/m, 7 % of the wrist
+//!   drive's 80); the off-diagonal terms and the configuration dependence are dropped (for the rotary
+//!   DoFs the whole term is < 0.1 % of their drive damping). Rapier's default 0.1 damping on angular DoFs
+//!   is replaced by it.
+//! - **Gravity off on the hand** (`disable_gravity`, §3.1), **nothing sleeps** (editing motor targets does
+//!   not wake an island, R5).
+//! - **Collision groups**: the hand collides with the object only (never the table, never itself, §3.1);
+//!   the object collides with the hand, the table and the ground.
+//! - **Table fixed** (`scene.table_size` docs): contacts against it use rapier's static contact softness.
+//! - **Object**: one collider per convex piece (so pieces can carry different frictions, the challenge
+//!   quirk), colliders massless and the body's mass properties set explicitly (profile quirk: density-1000
+//!   inertia kept, or scaled to the mass). The body frame is the mesh frame: its position is the object
+//!   "root" the success test reads (§8).
+//! - CCD is off (grasps are slow), and contact recycling follows `contact.recycling` (R6).
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::math::{Pose, Rotation, Vector};
+use rapier3d::parry::bounding_volume::BoundingVolume;
+use rapier3d::parry::query;
+use rapier3d::parry::shape::SharedShape;
+use rapier3d::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::hand::{self, ColliderShape, HandModel, JointCommand, JointKind, NUM_COMMANDS, NUM_JOINTS, NUM_WRIST_COMMANDS};
+use crate::object::ObjectShape;
+use crate::task::{FrictionCombine, TaskConfig};
+
+// ------------------------------------------------------------------------------------------------
+// nalgebra f64 ↔ rapier (glam f32) at the boundary (rapier-notes §1)
+// ------------------------------------------------------------------------------------------------
+
+pub(crate) fn to_vec(v: &Vector3<f64>) -> Vector {
+    Vector::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+pub(crate) fn to_rot(q: &UnitQuaternion<f64>) -> Rotation {
+    Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize()
+}
+
+pub(crate) fn to_pose(iso: &Isometry3<f64>) -> Pose {
+    Pose::from_parts(to_vec(&iso.translation.vector), to_rot(&iso.rotation))
+}
+
+pub(crate) fn from_vec(v: Vector) -> Vector3<f64> {
+    Vector3::new(v.x as f64, v.y as f64, v.z as f64)
+}
+
+pub(crate) fn from_pose(p: &Pose) -> Isometry3<f64> {
+    let r = p.rotation;
+    let q = nalgebra::Quaternion::new(r.w as f64, r.x as f64, r.y as f64, r.z as f64);
+    Isometry3::from_parts(Translation3::from(from_vec(p.translation)), UnitQuaternion::from_quaternion(q))
+}
+
+fn to_mat3(m: &Matrix3<f64>) -> rapier3d::math::Matrix {
+    // glam is column-major.
+    rapier3d::math::Matrix::from_cols_array(&[
+        m[(0, 0)] as f32,
+        m[(1, 0)] as f32,
+        m[(2, 0)] as f32,
+        m[(0, 1)] as f32,
+        m[(1, 1)] as f32,
+        m[(2, 1)] as f32,
+        m[(0, 2)] as f32,
+        m[(1, 2)] as f32,
+        m[(2, 2)] as f32,
+    ])
+}
+
+fn combine_rule(rule: FrictionCombine) -> CoefficientCombineRule {
+    match rule {
+        FrictionCombine::Average => CoefficientCombineRule::Average,
+        FrictionCombine::Min => CoefficientCombineRule::Min,
+        FrictionCombine::Multiply => CoefficientCombineRule::Multiply,
+        FrictionCombine::Max => CoefficientCombineRule::Max,
+        FrictionCombine::GeometricMean => CoefficientCombineRule::GeometricMean,
+    }
+}
+
+// Collision groups (module docs).
+const HAND: Group = Group::GROUP_1;
+const OBJECT: Group = Group::GROUP_2;
+const TABLE: Group = Group::GROUP_3;
+const GROUND: Group = Group::GROUP_4;
+
+fn groups(member: Group, filter: Group) -> InteractionGroups {
+    InteractionGroups::new(member, filter, InteractionTestMode::And)
+}
+
+// ------------------------------------------------------------------------------------------------
+// Template
+// ------------------------------------------------------------------------------------------------
+
+struct LinkTemplate {
+    mass: MassProperties,
+    /// Inertia about the COM in link axes (f64, for the damping projection).
+    inertia: Matrix3<f64>,
+    mass_kg: f64,
+    colliders: Vec<(Pose, SharedShape)>,
+}
+
+struct JointTemplate {
+    parent: usize,
+    child: usize,
+    axis: JointAxis,
+    /// Index of the joint's coordinate in rapier's 6-vector of joint coordinates.
+    coord: usize,
+    joint: GenericJoint,
+    armature: f64,
+}
+
+/// Everything about a scene that does not change between episodes (module docs).
+pub struct SceneTemplate {
+    config: TaskConfig,
+    hand: Arc<HandModel>,
+    links: Vec<LinkTemplate>,
+    joints: Vec<JointTemplate>,
+    palm_link: usize,
+    params: IntegrationParameters,
+}
+
+impl SceneTemplate {
+    /// Builds the template. `hand` is simulated exactly as given (its drives included), except that
+    /// `config.quirks.drive_effort_limits = false` lifts every effort limit.
+    pub fn new(hand: Arc<HandModel>, config: &TaskConfig) -> Result<SceneTemplate> {
+        config.validate()?;
+        if hand.joints.len() != NUM_JOINTS {
+            return Err(Error::arg("hand", format!("expected {NUM_JOINTS} joints, got {}", hand.joints.len())));
+        }
+        let palm_link = hand
+            .link_index(hand::PALM_LINK)
+            .ok_or_else(|| Error::arg("hand", format!("no link named '{}'", hand::PALM_LINK)))?;
+        let mut links = Vec::with_capacity(hand.links.len());
+        for (li, link) in hand.links.iter().enumerate() {
+            let mut colliders = Vec::new();
+            for (ci, c) in link.colliders.iter().enumerate() {
+                let shape = match &c.shape {
+                    ColliderShape::ConvexHull { points } => {
+                        let pts: Vec<Vector> = points.iter().map(|p| to_vec(&p.coords)).collect();
+                        SharedShape::convex_hull(&pts).ok_or_else(|| {
+                            Error::arg("hand", format!("link '{}' collider {ci}: rapier cannot build its convex hull", link.name))
+                        })?
+                    }
+                    ColliderShape::Cuboid { half_extents: h } => SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32),
+                    ColliderShape::Capsule { half_height, radius } => SharedShape::capsule_z(*half_height as f32, *radius as f32),
+                    ColliderShape::Sphere { radius } => SharedShape::ball(*radius as f32),
+                };
+                colliders.push((to_pose(&c.pose), shape));
+            }
+            if li > 0 && !(link.mass > 0.0) {
+                return Err(Error::arg("hand", format!("link '{}' has mass {}: a moving multibody link needs mass", link.name, link.mass)));
+            }
+            links.push(LinkTemplate {
+                mass: MassProperties::with_inertia_matrix(to_vec(&link.com), link.mass as f32, to_mat3(&link.inertia)),
+                inertia: link.inertia,
+                mass_kg: link.mass,
+                colliders,
+            });
+        }
+        let mut joints = Vec::with_capacity(NUM_JOINTS);
+        for j in &hand.joints {
+            let (locked, axis, coord) = match j.kind {
+                JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX, 0),
+                JointKind::Revolute => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX, 3),
+            };
+            // Joint frames with the joint axis on local X: F1 = origin·A, F2 = A with A·X = axis, so
+            // F1·motion_X(q)·F2⁻¹ = origin·A·motion_X(q)·A⁻¹ = origin·motion_axis(q).
+            let a = Rotation::from_rotation_arc(Vector::X, to_vec(&j.axis.into_inner()).normalize());
+            let frame1 = to_pose(&j.origin) * Pose::from_rotation(a);
+            let frame2 = Pose::from_rotation(a);
+            let max_force = if config.quirks.drive_effort_limits { j.drive.max_force as f32 } else { f32::MAX };
+            let mut builder = GenericJointBuilder::new(locked)
+                .local_frame1(frame1)
+                .local_frame2(frame2)
+                .contacts_enabled(false)
+                .motor_model(axis, MotorModel::ForceBased)
+                .set_motor(axis, 0.0, 0.0, j.drive.stiffness as f32, j.drive.damping as f32)
+                .motor_max_force(axis, max_force);
+            let wrist = matches!(j.command, JointCommand::Action(i) if i < NUM_WRIST_COMMANDS);
+            // Finger joints keep their URDF limits (PhysX enforces them, §3.2). Virtual prismatic limits
+            // (±5 m) are far outside the 1 m table and cost a constraint row each: skipped. Virtual revolute
+            // limits (±π) only under the quirk.
+            let limited = !wrist || (j.kind == JointKind::Revolute && config.quirks.wrist_angle_limits);
+            if limited {
+                builder = builder.limits(axis, [j.lower as f32, j.upper as f32]);
+            }
+            joints.push(JointTemplate { parent: j.parent, child: j.child, axis, coord, joint: builder.build(), armature: j.drive.armature });
+        }
+
+        let mut params = IntegrationParameters::default();
+        params.dt = config.timing.physics_dt as f32;
+        params.num_solver_iterations = config.solver.substeps;
+        params.num_internal_pgs_iterations = config.solver.pgs_iterations;
+        params.num_internal_stabilization_iterations = config.solver.stabilization_iterations;
+        let c = &config.contact;
+        params.contact_softness = SpringCoefficients::new(c.natural_frequency as f32, c.damping_ratio as f32);
+        params.static_contact_softness = SpringCoefficients::new(c.static_natural_frequency as f32, c.static_damping_ratio as f32);
+        params.contact_recycling = c.recycling;
+        params.length_unit = 1.0;
+        params.normalized_prediction_distance = c.prediction_distance as f32;
+        params.normalized_max_corrective_velocity = c.max_corrective_velocity as f32;
+        params.max_ccd_substeps = 0;
+
+        Ok(SceneTemplate { config: config.clone(), hand, links, joints, palm_link, params })
+    }
+
+    pub fn config(&self) -> &TaskConfig {
+        &self.config
+    }
+
+    /// The rapier integration parameters every scene uses (from `config.timing`, `.solver`, `.contact`).
+    pub fn integration_parameters(&self) -> &IntegrationParameters {
+        &self.params
+    }
+
+    pub fn hand(&self) -> &HandModel {
+        &self.hand
+    }
+
+    /// The 17 PD targets (Isaac order) for a 12-D command: the wrist z offset added (§4), coupled joints at
+    /// ratio × their driver's target, then clamped: virtual joints to ±`hand.wrist_target_limit`, fingers
+    /// to their URDF limits (§4).
+    pub fn joint_targets(&self, command: &[f64; NUM_COMMANDS]) -> [f64; NUM_JOINTS] {
+        let mut cmd = *command;
+        cmd[2] += self.config.scene.wrist_z_offset;
+        let mut q = self.hand.joint_targets(&cmd);
+        let lim = self.config.hand.wrist_target_limit;
+        for (qj, j) in q.iter_mut().zip(&self.hand.joints) {
+            *qj = match j.command {
+                JointCommand::Action(i) if i < NUM_WRIST_COMMANDS => qj.clamp(-lim, lim),
+                _ => qj.clamp(j.lower, j.upper),
+            };
+        }
+        q
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Scene
+// ------------------------------------------------------------------------------------------------
+
+/// Why a world stopped being trustworthy (module `rollout` reports it as status `diverged`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Divergence(pub String);
+
+/// The object's per-episode physical parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObjectParams {
+    pub scale: f64,
+    pub mass: f64,
+    pub friction: f64,
+}
+
+/// One episode's world.
+pub struct Scene<'t> {
+    template: &'t SceneTemplate,
+    world: PhysicsWorld,
+    /// Rigid body of each hand link (index = `HandModel::links` index).
+    links: Vec<RigidBodyHandle>,
+    hand_colliders: Vec<ColliderHandle>,
+    /// Generalized-coordinate index of each joint (Isaac order).
+    dofs: [usize; NUM_JOINTS],
+    multibody: MultibodyIndex,
+    object: Option<(RigidBodyHandle, Vec<ColliderHandle>)>,
+}
+
+impl<'t> Scene<'t> {
+    /// A world with the ground, the table and the hand at joint positions `q` (zero velocity), PD targets
+    /// `q`. No object yet ([`Self::place_object`]).
+    pub fn new(template: &'t SceneTemplate, q: &[f64; NUM_JOINTS]) -> Scene<'t> {
+        let cfg = &template.config;
+        let rule = combine_rule(cfg.contact.friction_combine);
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -cfg.scene.gravity as f32);
+        world.integration_parameters = template.params;
+
+        // Ground: the plane z = 0 (§2).
+        let ground = world.insert_body(RigidBodyBuilder::fixed());
+        world.insert_collider(
+            ColliderBuilder::new(SharedShape::halfspace(Vector::Z))
+                .friction(cfg.scene.ground_friction as f32)
+                .friction_combine_rule(rule)
+                .collision_groups(groups(GROUND, OBJECT)),
+            Some(ground),
+        );
+        // Table: a fixed box standing on the ground, top at z = table_size.z (§2).
+        let [tx, ty, tz] = cfg.scene.table_size;
+        let table = world.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, (tz / 2.0) as f32)));
+        world.insert_collider(
+            ColliderBuilder::cuboid((tx / 2.0) as f32, (ty / 2.0) as f32, (tz / 2.0) as f32)
+                .friction(cfg.scene.table_friction as f32)
+                .friction_combine_rule(rule)
+                .collision_groups(groups(TABLE, OBJECT)),
+            Some(table),
+        );
+
+        // Hand links: the root fixed, every other link dynamic with the URDF inertial (colliders massless).
+        let root = Vector3::from(cfg.scene.hand_root);
+        let poses = template.hand.link_poses(q, Isometry3::from_parts(Translation3::from(root), UnitQuaternion::identity()));
+        let mut links = Vec::with_capacity(template.links.len());
+        let mut hand_colliders = Vec::new();
+        for (li, (lt, pose)) in template.links.iter().zip(&poses).enumerate() {
+            let builder = if li == 0 { RigidBodyBuilder::fixed() } else { RigidBodyBuilder::dynamic() };
+            let body = world.insert_body(
+                builder
+                    .pose(to_pose(pose))
+                    .additional_mass_properties(lt.mass)
+                    .gravity_scale(0.0)
+                    .can_sleep(false),
+            );
+            for (cpose, shape) in &lt.colliders {
+                let h = world.insert_collider(
+                    ColliderBuilder::new(shape.clone())
+                        .position(*cpose)
+                        .density(0.0)
+                        .friction(cfg.hand.friction as f32)
+                        .friction_combine_rule(rule)
+                        .collision_groups(groups(HAND, OBJECT)),
+                    Some(body),
+                );
+                hand_colliders.push(h);
+            }
+            links.push(body);
+        }
+        for jt in &template.joints {
+            world
+                .multibody_joints
+                .insert(links[jt.parent], links[jt.child], jt.joint, true)
+                .expect("the hand is a tree rooted at link 0 (HandModel invariant)");
+        }
+        let link_id = |w: &PhysicsWorld, body: RigidBodyHandle| *w.multibody_joints.rigid_body_link(body).expect("hand link is in the multibody");
+        let multibody = link_id(&world, links[0]).multibody;
+        // A new multibody's root starts as a free (6-DoF) joint; forward kinematics sees the fixed root body
+        // and drops those DoFs, which shifts every assembly id: read the ids only after it.
+        world.multibody_joints.get_multibody_mut(multibody).unwrap().forward_kinematics(&world.bodies, true);
+        let mut dofs = [0; NUM_JOINTS];
+        for (j, jt) in template.joints.iter().enumerate() {
+            let id = link_id(&world, links[jt.child]);
+            debug_assert_eq!(id.multibody, multibody);
+            dofs[j] = world.multibody_joints.get_multibody(multibody).unwrap().link(id.id).unwrap().assembly_id();
+        }
+
+        let mut scene = Scene { template, world, links, hand_colliders, dofs, multibody, object: None };
+        scene.set_joint_positions(q);
+        scene.set_targets(q);
+        scene
+    }
+
+    fn mb(&self) -> &Multibody {
+        self.world.multibody_joints.get_multibody(self.multibody).expect("hand multibody")
+    }
+
+    /// Teleports the hand joints to `q` (from the zero velocity state of a fresh world), updates the link
+    /// poses, and (re)computes the per-DoF damping and armature at this configuration (module docs).
+    fn set_joint_positions(&mut self, q: &[f64; NUM_JOINTS]) {
+        let tpl = self.template;
+        let world = &mut self.world;
+        let mb = world.multibody_joints.get_multibody_mut(self.multibody).expect("hand multibody");
+        let ndofs = mb.ndofs();
+        let mut disp = vec![0.0f32; ndofs];
+        for (j, jt) in tpl.joints.iter().enumerate() {
+            let link = mb.links().find(|l| l.assembly_id() == self.dofs[j] && l.joint().ndofs() == 1).expect("joint link");
+            let current = link.joint().coords()[jt.coord];
+            disp[self.dofs[j]] = q[j] as f32 - current;
+        }
+        mb.apply_displacements(&disp);
+        mb.generalized_velocity_mut().fill(0.0);
+        mb.forward_kinematics(&world.bodies, false);
+        mb.update_rigid_bodies(&mut world.bodies, true);
+
+        // Link damping projected on the joint-space diagonal, plus armature.
+        let hc = &tpl.config.hand;
+        let mut damping = vec![0.0f64; ndofs];
+        for (li, lt) in tpl.links.iter().enumerate().skip(1) {
+            let id = world.multibody_joints.rigid_body_link(self.links[li]).expect("hand link").id;
+            let mb = world.multibody_joints.get_multibody(self.multibody).unwrap();
+            let jac = mb.body_jacobian(id);
+            let rot = from_pose(mb.link(id).unwrap().local_to_world()).rotation.to_rotation_matrix().into_inner();
+            let inertia_world = rot * lt.inertia * rot.transpose();
+            for (d, slot) in damping.iter_mut().enumerate() {
+                let v = Vector3::new(jac[(0, d)] as f64, jac[(1, d)] as f64, jac[(2, d)] as f64);
+                let w = Vector3::new(jac[(3, d)] as f64, jac[(4, d)] as f64, jac[(5, d)] as f64);
+                *slot += hc.link_linear_damping * lt.mass_kg * v.norm_squared()
+                    + hc.link_angular_damping * w.dot(&(inertia_world * w));
+            }
+        }
+        let mb = world.multibody_joints.get_multibody_mut(self.multibody).unwrap();
+        for (d, v) in damping.iter().enumerate() {
+            mb.damping_mut()[d] = *v as f32;
+        }
+        for (j, jt) in tpl.joints.iter().enumerate() {
+            mb.armature_mut()[self.dofs[j]] = jt.armature as f32;
+        }
+    }
+
+    /// Sets the 17 PD targets (Isaac order).
+    pub fn set_targets(&mut self, q: &[f64; NUM_JOINTS]) {
+        for (j, jt) in self.template.joints.iter().enumerate() {
+            let (mb, id) = self
+                .world
+                .multibody_joints
+                .get_mut(MultibodyJointHandle(self.links[jt.child].0))
+                .expect("hand joint");
+            mb.link_mut(id).expect("hand link").joint.data.motors[jt.axis as usize].target_pos = q[j] as f32;
+        }
+    }
+
+    /// Adds the object with rotation `rotation` (mesh frame → world), its lowest surface sample
+    /// `spawn_clearance` above the table top, at x = y = 0 (§5.3). Returns its initial pose.
+    pub fn place_object(&mut self, shape: &ObjectShape, rotation: &Matrix3<f64>, p: &ObjectParams) -> Isometry3<f64> {
+        let cfg = &self.template.config;
+        let rule = combine_rule(cfg.contact.friction_combine);
+        let z = cfg.scene.table_top() - shape.min_z(p.scale, rotation) + cfg.object.spawn_clearance;
+        let rot = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*rotation));
+        let pose = Isometry3::from_parts(Translation3::new(0.0, 0.0, z), rot);
+        // Mass properties: density-1000 geometry, mass set to `p.mass`; inertia scaled with it (physical)
+        // or kept (the challenge quirk, §5.2).
+        let (mass1000, com, inertia1000) = shape.mass.scaled(p.scale, cfg.object.density);
+        let inertia = if cfg.quirks.keep_density_inertia { inertia1000 } else { inertia1000 * (p.mass / mass1000) };
+        let mprops = MassProperties::with_inertia_matrix(to_vec(&com.coords), p.mass as f32, to_mat3(&inertia));
+        let body = self.world.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(to_pose(&pose))
+                .additional_mass_properties(mprops)
+                .additional_solver_iterations(cfg.solver.object_additional_iterations)
+                .can_sleep(false),
+        );
+        let s = p.scale as f32;
+        let mut colliders = Vec::with_capacity(shape.pieces.len());
+        for (i, piece) in shape.pieces.iter().enumerate() {
+            let friction = if cfg.quirks.friction_first_piece_only && i > 0 { cfg.object.other_pieces_friction } else { p.friction };
+            let scaled = piece.shape.clone().scaled(Vector::splat(s)).expect("uniform positive scaling of a convex polyhedron");
+            colliders.push(self.world.insert_collider(
+                ColliderBuilder::new(SharedShape::new(scaled))
+                    .density(0.0)
+                    .friction(friction as f32)
+                    .friction_combine_rule(rule)
+                    .collision_groups(groups(OBJECT, HAND | TABLE | GROUND)),
+                Some(body),
+            ));
+        }
+        self.object = Some((body, colliders));
+        pose
+    }
+
+    /// One physics step, then the divergence checks (non-finite state, rapier's quarantine, speeds above
+    /// `config.divergence`).
+    pub fn step(&mut self) -> std::result::Result<(), Divergence> {
+        self.world.step();
+        let q = self.world.quarantine();
+        if !q.is_empty() {
+            return Err(Divergence(format!(
+                "non-finite state: rapier quarantined {} bodies and {} colliders",
+                q.bodies().len(),
+                q.colliders().len()
+            )));
+        }
+        let d = &self.template.config.divergence;
+        let v = self.mb().generalized_velocity();
+        for (j, &dof) in self.dofs.iter().enumerate() {
+            let s = v[dof].abs() as f64;
+            if !(s <= d.max_joint_speed) {
+                return Err(Divergence(format!(
+                    "hand joint '{}' speed {s:.3e} exceeds divergence.max_joint_speed {}",
+                    self.template.hand.joints[j].name, d.max_joint_speed
+                )));
+            }
+        }
+        if let Some((body, _)) = &self.object {
+            let rb = &self.world.bodies[*body];
+            let (lin, ang) = (rb.linvel().length() as f64, rb.angvel().length() as f64);
+            if !rb.translation().is_finite() || !(lin <= d.max_object_speed) || !(ang <= d.max_object_angular_speed) {
+                return Err(Divergence(format!(
+                    "object speed {lin:.3e} m/s / {ang:.3e} rad/s exceeds divergence.max_object_speed {} / max_object_angular_speed {}",
+                    d.max_object_speed, d.max_object_angular_speed
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The 17 joint positions (Isaac order).
+    pub fn joint_positions(&self) -> [f64; NUM_JOINTS] {
+        let mb = self.mb();
+        let mut q = [0.0; NUM_JOINTS];
+        for (j, jt) in self.template.joints.iter().enumerate() {
+            let id = self.world.multibody_joints.rigid_body_link(self.links[jt.child]).expect("hand link").id;
+            q[j] = mb.link(id).unwrap().joint().coords()[jt.coord] as f64;
+        }
+        q
+    }
+
+    /// The 17 joint velocities (Isaac order).
+    pub fn joint_velocities(&self) -> [f64; NUM_JOINTS] {
+        let v = self.mb().generalized_velocity();
+        self.dofs.map(|d| v[d] as f64)
+    }
+
+    /// World pose of hand link `link` (a `HandModel::links` index).
+    pub fn link_pose(&self, link: usize) -> Isometry3<f64> {
+        from_pose(self.world.bodies[self.links[link]].position())
+    }
+
+    #[doc(hidden)]
+    pub fn link_pose_raw(&self, link: usize) -> Pose {
+        *self.world.bodies[self.links[link]].position()
+    }
+
+    /// World pose of the hand base link (`rh_hand_base_link`, the "palm" pose of the observation).
+    pub fn palm_pose(&self) -> Isometry3<f64> {
+        self.link_pose(self.template.palm_link)
+    }
+
+    /// World pose of the object's mesh frame (its "root", §8). Panics without an object.
+    pub fn object_pose(&self) -> Isometry3<f64> {
+        from_pose(self.world.bodies[self.object_body()].position())
+    }
+
+    /// Object linear speed (m/s).
+    pub fn object_speed(&self) -> f64 {
+        self.world.bodies[self.object_body()].linvel().length() as f64
+    }
+
+    fn object_body(&self) -> RigidBodyHandle {
+        self.object.as_ref().expect("the object is placed").0
+    }
+
+    /// Smallest distance between the object and any hand collider, up to `max` (returns `max` when all
+    /// are farther). Exact parry queries on the current poses, independent of rapier's contact cache.
+    pub fn object_hand_distance(&self, max: f64) -> f64 {
+        let Some((_, obj_colliders)) = &self.object else { return max };
+        let mut best = max as f32;
+        for &oc in obj_colliders {
+            let o = &self.world.colliders[oc];
+            let oa = o.compute_aabb().loosened(best);
+            for &hc in &self.hand_colliders {
+                let h = &self.world.colliders[hc];
+                if !h.compute_aabb().intersects(&oa) {
+                    continue;
+                }
+                if let Ok(d) = query::distance(o.position(), o.shape(), h.position(), h.shape()) {
+                    best = best.min(d.distance);
+                }
+            }
+        }
+        best as f64
+    }
+
+    /// Whether the object is within `criteria.touch_distance` of a hand collider.
+    pub fn object_touches_hand(&self) -> bool {
+        let tol = self.template.config.criteria.touch_distance;
+        self.object_hand_distance(tol + 1e-3) <= tol
+    }
+
+    /// The rapier world (for tests and diagnostics).
+    pub fn world(&self) -> &PhysicsWorld {
+        &self.world
+    }
+
+    /// Mutable access to the rapier world (tests).
+    pub fn world_mut(&mut self) -> &mut PhysicsWorld {
+        &mut self.world
+    }
+
+    /// Hand collider handles.
+    pub fn hand_colliders(&self) -> &[ColliderHandle] {
+        &self.hand_colliders
+    }
+
+    /// The object's body and collider handles, once placed.
+    pub fn object_handles(&self) -> Option<(RigidBodyHandle, &[ColliderHandle])> {
+        self.object.as_ref().map(|(b, c)| (*b, c.as_slice()))
+    }
+}

@@ -1,0 +1,273 @@
+"""Demonstration files and ``dexwarp pick-demo``.
+
+A demo (method.md §1) is one successful grasp-and-lift, stored as its commanded actions u_1..u_T (the
+trajectory's frames 1..T; frame 0 is its reset pose), the object position o₀ after the reset warm-up, the lift
+onset t_ℓ (the first frame at which the verification replay shows the object risen more than 2 cm; 1-based into
+the actions) and the wrist offset c. ``pick-demo`` replays candidates in the engine and keeps one the engine
+verifies (success ∧ held): GraspM3 trajectories when ``--trajectories``/``--meshdata`` are given, otherwise
+scripted candidates (``scripted.py``) on a built-in object. The file is JSON, human readable, with a content
+hash (``identity``) that checkpoints record.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import data, objects, paths, scripted
+
+DEMO_FORMAT = "dexwarp-demo-v1"
+LIFT_RISE = 0.02  # m: lift onset = first frame with the object risen > 2 cm (method.md §1)
+COMMAND_DIM = 12
+BUILTIN_DEMO_RELPATH = Path("demo/builtin_demo.json")
+
+
+@dataclass
+class Demo:
+    """One verified demonstration. Arrays are float64; ``actions`` is (T, 12) absolute commands."""
+
+    actions: np.ndarray
+    reset_command: np.ndarray
+    object_pos: np.ndarray
+    lift_onset: int
+    wrist_offset: np.ndarray
+    object: str = ""
+    scale: float = 0.0
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    source: str = ""
+    hand: str = ""
+    profile: str = ""
+    verification: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.actions = _array(self.actions, (None, COMMAND_DIM), "actions")
+        self.reset_command = _array(self.reset_command, (COMMAND_DIM,), "reset_command")
+        self.object_pos = _array(self.object_pos, (3,), "object_pos")
+        self.wrist_offset = _array(self.wrist_offset, (3,), "wrist_offset")
+        self.rotation = _array(self.rotation, (3, 3), "rotation")
+        t = self.actions.shape[0]
+        if t < 2:
+            raise ValueError(f"actions: a demo needs at least 2 frames, got {t}")
+        if not isinstance(self.lift_onset, (int, np.integer)) or not 2 <= int(self.lift_onset) <= t:
+            raise ValueError(f"lift_onset: expected an integer in 2..{t} (1-based frame), got {self.lift_onset!r}")
+        self.lift_onset = int(self.lift_onset)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        for k, v in d.items():
+            if isinstance(v, np.ndarray):
+                d[k] = v.tolist()
+        return {"format": DEMO_FORMAT, **d}
+
+    def identity(self) -> str:
+        """sha256 of the numbers that define the warp (actions, reset, o₀, t_ℓ, c)."""
+        h = hashlib.sha256()
+        for a in (self.actions, self.reset_command, self.object_pos, self.wrist_offset):
+            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+        h.update(str(self.lift_onset).encode())
+        return h.hexdigest()
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_json(), indent=1) + "\n")
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Demo:
+        path = Path(path)
+        try:
+            raw = json.loads(path.read_text())
+        except OSError as exc:
+            raise OSError(f"{path}: cannot read demo file ({exc})") from exc
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not a JSON demo file ({exc})") from exc
+        if not isinstance(raw, dict) or raw.get("format") != DEMO_FORMAT:
+            raise ValueError(f"{path}: 'format' must be {DEMO_FORMAT!r}")
+        raw = dict(raw)
+        raw.pop("format")
+        known = {f for f in cls.__dataclass_fields__}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ValueError(f"{path}: unknown demo field(s) {unknown}")
+        for key in ("actions", "reset_command", "object_pos", "lift_onset", "wrist_offset"):
+            if key not in raw:
+                raise ValueError(f"{path}: missing field {key!r}")
+        try:
+            return cls(**raw)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from exc
+
+
+def _array(value: Any, shape: tuple[int | None, ...], name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: not a numeric array ({exc})") from exc
+    if arr.ndim != len(shape) or any(e is not None and s != e for s, e in zip(arr.shape, shape)):
+        raise ValueError(f"{name}: expected shape {tuple('T' if e is None else e for e in shape)}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    return arr
+
+
+def builtin_demo_path() -> Path:
+    return paths.assets_dir() / BUILTIN_DEMO_RELPATH
+
+
+def load(path: str | os.PathLike[str] | None = None) -> Demo:
+    """The demo at ``path``, or the project's built-in demo (``assets/demo/builtin_demo.json``)."""
+    return Demo.load(path if path is not None else builtin_demo_path())
+
+
+def lift_onset(object_z: np.ndarray, settled_z: float, rise: float = LIFT_RISE) -> int | None:
+    """First frame (1-based: entry k of ``object_z`` is after control step k, entry 0 after warm-up) at which the
+    object has risen more than ``rise`` above ``settled_z``; None if it never does."""
+    above = np.nonzero(np.asarray(object_z)[1:] - settled_z > rise)[0]
+    return int(above[0]) + 1 if above.size else None
+
+
+@dataclass
+class Candidate:
+    """A sequence to verify: (70, 12) commands (frame 0 = reset) for object ``object`` at scale/rotation."""
+
+    object: str
+    seq: np.ndarray
+    scale: float
+    rotation: np.ndarray
+    source: str
+
+
+def verify(engine: Any, object_ids: dict[str, int], cands: list[Candidate], mass: float, friction: float,
+           progress: bool = True) -> list[dict[str, Any]]:
+    """Replay every candidate (frames 1.. as the plan, frame 0 as the reset) and return, per candidate, the
+    outcome and its lift onset."""
+    from . import engine as engine_mod
+
+    n = len(cands)
+    batch = engine_mod.Batch(
+        object_id=np.array([object_ids[c.object] for c in cands], dtype=np.int64),
+        scale=np.array([c.scale for c in cands]),
+        rotation=np.stack([c.rotation for c in cands]),
+        reset_command=np.stack([c.seq[0] for c in cands]),
+        plans=np.stack([c.seq[1:] for c in cands]),
+        lengths=np.full(n, cands[0].seq.shape[0] - 1, dtype=np.int64),
+        mass=np.full(n, mass),
+        friction=np.full(n, friction),
+    )
+    res = engine_mod.rollout_chunks(engine, batch, record=np.ones(n, dtype=bool), progress=progress,
+                                    desc="verifying candidates")
+    out = []
+    for i in range(n):
+        z = res["trace_obj_pose"][i, :, 2]
+        settled = float(res["settled_pos"][i, 2])
+        out.append({
+            "success": bool(res["success"][i]), "held": bool(res["held"][i]),
+            "final_lift_m": float(res["final_lift"][i]), "max_lift_m": float(res["max_lift"][i]),
+            "status": str(res["status_reason"][i] or "ok"),
+            "lift_onset": lift_onset(z, settled), "settled_pos": res["settled_pos"][i].tolist(),
+        })
+    return out
+
+
+def pick(engine: Any, object_ids: dict[str, int], cands: list[Candidate], hand_label: str, profile: str,
+         mass: float, friction: float, progress: bool = True) -> tuple[Demo, list[dict[str, Any]]]:
+    """Verify candidates and keep the best verified one (success ∧ held, lift onset found; then the largest
+    final lift). Raises RuntimeError when none verifies."""
+    outcomes = verify(engine, object_ids, cands, mass, friction, progress)
+    ok = [i for i, o in enumerate(outcomes) if o["success"] and o["held"] and o["lift_onset"] is not None
+          and o["lift_onset"] >= 2]
+    if not ok:
+        raise RuntimeError(f"none of the {len(cands)} candidates lifted and held its object; "
+                           "try other objects or trajectories")
+    best = max(ok, key=lambda i: outcomes[i]["final_lift_m"])
+    c, o = cands[best], outcomes[best]
+    demo = Demo(actions=c.seq[1:], reset_command=c.seq[0], object_pos=np.array(o["settled_pos"]),
+                lift_onset=o["lift_onset"], wrist_offset=scripted.WRIST_OFFSET.copy(), object=c.object,
+                scale=c.scale, rotation=c.rotation, source=c.source, hand=hand_label, profile=profile,
+                verification={k: o[k] for k in ("success", "held", "final_lift_m", "max_lift_m")}
+                | {"candidates": len(cands), "verified": len(ok), "mass": mass, "friction": friction})
+    return demo, outcomes
+
+
+# --- CLI -------------------------------------------------------------------------------------------------------
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("pick-demo", help="replay candidate demonstrations and keep one the engine verifies",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--hand", help="hand URDF (default: official URDF under $DEXWARP_DATA, else the built-in hand)")
+    p.add_argument("--trajectories", help="GraspM3 trajectories folder (candidates = its trajectories)")
+    p.add_argument("--meshdata", help="GraspM3 meshdata folder (with --trajectories)")
+    p.add_argument("--objects", nargs="*", help="object names to draw candidates from (default: a bottle)")
+    p.add_argument("--max-candidates", type=int, default=64)
+    p.add_argument("--profile", default="physical", choices=("physical", "challenge"))
+    p.add_argument("--out", default=None, help="demo file to write (default: assets/demo/builtin_demo.json "
+                   "for the built-in objects, else ./demo.json)")
+    p.add_argument("--json", dest="json_path", help="write the candidates' outcomes to this JSON file")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run)
+
+
+def _graspm3_candidates(args: argparse.Namespace) -> tuple[list[Candidate], Any]:
+    names = args.objects or [n for n in data.list_objects(args.trajectories) if "bottle" in n][:1]
+    if not names:
+        raise SystemExit("--objects: no object given and no bottle in the trajectories folder")
+    objs = objects.from_graspm3(args.meshdata, names)
+    cands = []
+    for name in names:
+        traj = data.load_trajectories(Path(args.trajectories) / f"{name}.npy")
+        traj = traj.canonicalised(rewrap=args.profile == "challenge")
+        for b in range(len(traj)):
+            cands.append(Candidate(name, traj.grasp_seqs[b], float(traj.obj_scale[b]), traj.obj_rotmat[b],
+                                   f"GraspM3 {name} trajectory {b} (canonicalised)"))
+    return cands[: args.max_candidates], objs
+
+
+def _builtin_candidates(args: argparse.Namespace) -> tuple[list[Candidate], Any]:
+    from . import shapes
+
+    objs = objects.builtin()
+    names = args.objects or [n for n in objs.names if "bottle" in n][:1]
+    objs = objs.subset(names)
+    cands = []
+    for name in names:
+        eps = shapes.load_builtin_episodes(name)
+        for k in range(len(eps)):
+            seqs, grid = scripted.candidates(eps.reset_command[k], objs.surface_points[objs.index(name)],
+                                             float(eps.obj_scale[k]), eps.obj_rotmat[k])
+            for seq, prm in zip(seqs, grid):
+                cands.append(Candidate(name, seq, float(eps.obj_scale[k]), eps.obj_rotmat[k],
+                                       f"scripted side grasp on built-in {name}, episode {k}, {prm}"))
+    return cands[: args.max_candidates], objs
+
+
+def run(args: argparse.Namespace) -> int:
+    from . import engine as engine_mod
+
+    engine, hand_label = engine_mod.make_engine(args.hand, {"profile": args.profile})
+    graspm3 = args.trajectories is not None
+    if graspm3 != (args.meshdata is not None):
+        raise SystemExit("--trajectories and --meshdata go together")
+    cands, objs = _graspm3_candidates(args) if graspm3 else _builtin_candidates(args)
+    ids = dict(zip(objs.names, objs.register(engine)))
+    cfg = engine_mod.task_config(engine)
+    mass, friction = cfg["object"]["default_mass"], cfg["object"]["default_friction"]
+    print(f"hand: {hand_label}; profile {args.profile}; {len(cands)} candidates on {', '.join(objs.names)}")
+    demo, outcomes = pick(engine, ids, cands, hand_label, args.profile, mass, friction, not args.no_progress)
+    out = Path(args.out) if args.out else (builtin_demo_path() if not graspm3 else Path("demo.json"))
+    demo.save(out)
+    v = demo.verification
+    print(f"kept: {demo.source}\n  verified {v['verified']}/{v['candidates']} candidates; lift onset t_l = "
+          f"{demo.lift_onset}; final lift {v['final_lift_m']:.3f} m\n  wrote {out}")
+    if args.json_path:
+        Path(args.json_path).write_text(json.dumps({"demo": str(out), "kept": demo.source, "candidates": [
+            {"source": c.source, **o} for c, o in zip(cands, outcomes)]}, indent=1))
+    return 0

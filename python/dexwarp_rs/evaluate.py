@@ -1,0 +1,249 @@
+"""`dexwarp eval`: deterministic evaluation of a trained warp policy (method.md §6).
+
+One rollout per object and trajectory index, with the mean action tanh(μ(o)), in chunks of
+`EvalConfig.chunk` episodes so memory does not grow with the object count. Tracks:
+
+* easy: mass 20 g, friction 20 (the training physics);
+* hard: per episode mass ~ U[20, 200] g and friction ~ U[1, 20], drawn once for the whole episode list
+  from `EvalConfig.seed` (so the draws do not depend on the chunk size).
+
+Each chunk is observed once (reset + warm-up) and rolled out twice: with the policy's warp and with the
+zero action, the no-warp replay of the demo, which is the baseline in the same report. Objects are
+labelled train / held_out from the checkpoint's recorded split (anything else: "unseen").
+
+Outputs: per_object.csv and eval.json in --out (and the JSON also at --json):
+    {"easy": {"episodes", "success_rate", "held_rate", "diverged", "object_mean_success_rate",
+              "by_split": {"train": {...}, "held_out": {...}, "unseen": {...}}},
+     "hard": {...},
+     "no_warp_baseline": {"easy": {...}, "hard": {...}},
+     "per_object": {name: {"split", "trajectories", "easy": {...}, "hard": {...}, "no_warp_baseline": {...}}},
+     "checkpoint", "iteration", "data", "encoder", "demo"}
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+import torch
+
+from .config import EvalConfig, RunConfig
+from .encoder import load_encoder
+from .policy import WarpPolicy, pose_observation
+from .train import EmbeddingCache, TrainingData, demo_from_record, engine_batch, load_checkpoint, load_training_data, warp_plans
+
+__all__ = ["TRACKS", "track_physics", "evaluate", "summarise", "register"]
+
+TRACKS = ("easy", "hard")
+
+
+def track_physics(track: str, n: int, cfg: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(mass (n,), friction (n,)) of a track's n episodes (method.md §6)."""
+    if track == "easy":
+        return np.full(n, cfg.easy_mass), np.full(n, cfg.easy_friction)
+    if track == "hard":
+        rng = np.random.default_rng(cfg.seed)
+        mass = rng.uniform(*cfg.hard_mass_range, size=n)
+        friction = rng.uniform(*cfg.hard_friction_range, size=n)
+        return mass, friction
+    raise ValueError(f"track: {track!r} is not one of {list(TRACKS)}")
+
+
+def _rates(success: np.ndarray, held: np.ndarray, diverged: np.ndarray) -> dict[str, Any]:
+    n = int(success.size)
+    return {
+        "episodes": n,
+        "success_rate": float(success.mean()) if n else float("nan"),
+        "held_rate": float(held.mean()) if n else float("nan"),
+        "diverged": int(diverged.sum()),
+    }
+
+
+def summarise(episodes: list[tuple[str, int]], outcome: dict[str, np.ndarray], split: dict[str, str]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """(overall, per object) rates of one track and policy from per-episode success / held / diverged."""
+    names = np.array([name for name, _ in episodes])
+    s, h, d = outcome["success"], outcome["held"], outcome["diverged"]
+    per_object = {}
+    for name in dict.fromkeys(names.tolist()):
+        m = names == name
+        per_object[name] = _rates(s[m], h[m], d[m])
+    overall = _rates(s, h, d)
+    overall["object_mean_success_rate"] = float(np.mean([v["success_rate"] for v in per_object.values()])) if per_object else float("nan")
+    by_split = {}
+    for label in ("train", "held_out", "unseen"):
+        m = np.array([split.get(n, "unseen") == label for n in names], dtype=bool)
+        if m.any():
+            by_split[label] = _rates(s[m], h[m], d[m])
+    overall["by_split"] = by_split
+    return overall, per_object
+
+
+def evaluate(
+    policy: WarpPolicy,
+    embed: EmbeddingCache,
+    demo: Any,
+    data: TrainingData,
+    engine: Any,
+    object_ids: dict[str, int],
+    cfg: EvalConfig,
+    tracks: Iterable[str] = TRACKS,
+    split: dict[str, str] | None = None,
+    baseline: bool = True,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the evaluation; returns the report dict (see the module docstring) without file metadata."""
+    from tqdm import tqdm
+
+    cfg.validate()
+    split = split or {}
+    episodes = []
+    for name in data.objects.names:
+        count = data.trajectory_count(name)
+        if cfg.max_trajectories:
+            count = min(count, cfg.max_trajectories)
+        episodes += [(name, t) for t in range(count)]
+    if not episodes:
+        raise ValueError("evaluate: no episodes (no objects with trajectories)")
+    policy.eval()
+    report: dict[str, Any] = {"no_warp_baseline": {}}
+    per_object: dict[str, dict[str, Any]] = {
+        name: {"split": split.get(name, "unseen"), "trajectories": sum(1 for n, _ in episodes if n == name), "no_warp_baseline": {}} for name in dict.fromkeys(n for n, _ in episodes)
+    }
+    variants = ("policy", "no_warp") if baseline else ("policy",)
+    for track in tracks:
+        mass, friction = track_physics(track, len(episodes), cfg)
+        out = {v: {k: np.zeros(len(episodes), dtype=bool) for k in ("success", "held", "diverged")} for v in variants}
+        bar = tqdm(total=len(episodes), desc=f"eval {track}", unit="ep", disable=not progress)
+        for start in range(0, len(episodes), cfg.chunk):
+            sl = slice(start, min(start + cfg.chunk, len(episodes)))
+            chunk = episodes[sl]
+            batch = engine_batch(data, object_ids, chunk, mass[sl], friction[sl])
+            obs = engine.observe(batch)
+            pose = torch.as_tensor(pose_observation(obs["palm_pose0"], obs["obj_pose0"]), dtype=torch.get_default_dtype())
+            emb = embed(chunk).to(pose.dtype)
+            settled = np.asarray(obs["obj_pose0"], dtype=np.float64)[:, :3]
+            actions = {"policy": policy.mean_action(pose, emb).double().numpy()}
+            if baseline:
+                actions["no_warp"] = np.zeros_like(actions["policy"])
+            for v in variants:
+                plans, lengths = warp_plans(demo, actions[v], settled, batch["reset_command"])
+                res = engine.rollout(dict(batch, plans=plans, lengths=lengths))
+                diverged = np.asarray(res["status"]) != 0
+                out[v]["success"][sl] = np.asarray(res["success"], dtype=bool) & ~diverged
+                out[v]["held"][sl] = np.asarray(res["held"], dtype=bool) & ~diverged
+                out[v]["diverged"][sl] = diverged
+            bar.update(len(chunk))
+        bar.close()
+        overall, objs = summarise(episodes, out["policy"], split)
+        report[track] = overall
+        for name, r in objs.items():
+            per_object[name][track] = r
+        if baseline:
+            overall, objs = summarise(episodes, out["no_warp"], split)
+            report["no_warp_baseline"][track] = overall
+            for name, r in objs.items():
+                per_object[name]["no_warp_baseline"][track] = r
+    report["per_object"] = per_object
+    return report
+
+
+def write_per_object_csv(report: dict[str, Any], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["object", "split", "track", "policy", "episodes", "success_rate", "held_rate", "diverged"])
+        for name, obj in report["per_object"].items():
+            for track in TRACKS:
+                for label, rates in (("warp", obj.get(track)), ("no_warp", obj["no_warp_baseline"].get(track))):
+                    if rates is not None:
+                        w.writerow([name, obj["split"], track, label, rates["episodes"], f"{rates['success_rate']:.6f}", f"{rates['held_rate']:.6f}", rates["diverged"]])
+    os.replace(tmp, path)
+
+
+def _write_json(obj: Any, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+# ------------------------------------------------------------------------------------------------
+# CLI
+# ------------------------------------------------------------------------------------------------
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "eval",
+        help="evaluate a trained policy (easy / hard track, vs the no-warp baseline)",
+        description="Deterministic evaluation (method.md §6): one rollout per object and trajectory index. "
+        "Without --meshdata/--trajectories: the built-in objects.",
+    )
+    p.add_argument("--checkpoint", required=True, metavar="PT", help="a checkpoint written by `dexwarp train`")
+    p.add_argument("--meshdata", metavar="DIR", help="GraspM3-layout meshdata folder (default: built-in objects)")
+    p.add_argument("--trajectories", metavar="DIR", help="trajectory folder, <object>.npy (default: built-in)")
+    p.add_argument("--objects", nargs="+", metavar="NAME", help="only these objects")
+    p.add_argument("--track", choices=("easy", "hard", "both"), default="both")
+    p.add_argument("--json", metavar="OUT", help="also write the report JSON here")
+    p.add_argument("--out", metavar="DIR", help="folder for eval.json and per_object.csv (default: <checkpoint folder>/eval)")
+    p.add_argument("--chunk", type=int, help="episodes per engine call (evaluate.chunk)")
+    p.add_argument("--max-trajectories", type=int, help="trajectory indices per object (evaluate.max_trajectories; 0 = all)")
+    p.add_argument("--seed", type=int, help="hard-track draws (evaluate.seed)")
+    p.add_argument("--encoder", metavar="PT", help="encoder weights, if moved since training (identity is checked)")
+    p.add_argument("--hand", metavar="URDF", help="hand URDF (default: as in training)")
+    p.add_argument("--no-baseline", action="store_true", help="skip the no-warp baseline")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_run_eval)
+
+
+def _run_eval(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from . import engine as engine_mod
+
+    ckpt = load_checkpoint(args.checkpoint)
+    cfg = RunConfig.from_dict(ckpt["config"], source=f"checkpoint {args.checkpoint}")
+    overrides = {"chunk": args.chunk, "max_trajectories": args.max_trajectories, "seed": args.seed}
+    ecfg = dataclasses.replace(cfg.evaluate, **{k: v for k, v in overrides.items() if v is not None})
+    ecfg.validate()
+
+    encoder = load_encoder(args.encoder or ckpt["encoder"]["path"])
+    if encoder.identity != ckpt["encoder"]["identity"]:
+        raise ValueError(f"encoder {encoder.source} is not the one {args.checkpoint} was trained with")
+    demo = demo_from_record(ckpt["demo"])
+    data = load_training_data(args.meshdata or "", args.trajectories or "", tuple(args.objects or ()), canonicalise=cfg.train.canonicalise)
+    policy = WarpPolicy(cfg.policy, encoder.latent_dim)
+    policy.load_state_dict(ckpt["policy"])
+    engine, _hand = engine_mod.make_engine(args.hand or cfg.train.hand or None, {"profile": ckpt.get("profile") or "physical"})
+    object_ids = dict(zip(data.objects.names, data.objects.register(engine)))
+    split = {n: "train" for n in ckpt["split"]["train"]} | {n: "held_out" for n in ckpt["split"]["held_out"]}
+    tracks = TRACKS if args.track == "both" else (args.track,)
+    report = evaluate(policy, EmbeddingCache(encoder, data), demo, data, engine, object_ids, ecfg, tracks, split, baseline=not args.no_baseline, progress=not args.quiet)
+    report.update(
+        checkpoint=str(Path(args.checkpoint).resolve()),
+        iteration=int(ckpt["iteration"]),
+        data={"meshdata": data.meshdata, "trajectories": data.trajectories},
+        encoder=ckpt["encoder"]["identity"],
+        demo=ckpt["demo"]["identity"],
+        evaluate=dataclasses.asdict(ecfg),
+    )
+    out_dir = Path(args.out) if args.out else Path(args.checkpoint).resolve().parent / "eval"
+    _write_json(report, out_dir / "eval.json")
+    write_per_object_csv(report, out_dir / "per_object.csv")
+    if args.json:
+        _write_json(report, Path(args.json))
+    for track in tracks:
+        r = report[track]
+        line = f"{track}: success {r['success_rate']:.3f}, held {r['held_rate']:.3f} over {r['episodes']} episodes"
+        for label, sub in r["by_split"].items():
+            line += f"; {label} {sub['success_rate']:.3f} ({sub['episodes']})"
+        if track in report["no_warp_baseline"]:
+            b = report["no_warp_baseline"][track]
+            line += f" | no-warp baseline: success {b['success_rate']:.3f}, held {b['held_rate']:.3f}"
+        print(line)
+    print(f"wrote {out_dir / 'eval.json'} and {out_dir / 'per_object.csv'}")
+    return 0

@@ -1,0 +1,146 @@
+"""Where dexwarp finds things: the reference data, the built-in assets, the hand model and the cache.
+
+Lookup rules (each function documents its own):
+
+* Reference data (GraspM3 sample, official hand): ``$DEXWARP_DATA``, else ``<repo>/../shared/data`` when that
+  folder exists, else none. ``<repo>`` is the source checkout: the nearest folder above this package that holds
+  a ``pyproject.toml``. An installed wheel has no checkout, so there only ``$DEXWARP_DATA`` works.
+* Built-in assets (the generated objects, the built-in hand): ``$DEXWARP_ASSETS``, else the first ``assets/``
+  folder (holding ``objects/`` or ``hand/``) found searching upward from this package: in a checkout, and for a
+  package installed into a virtual environment inside the checkout, that is ``<repo>/assets``. Wheels do not
+  ship a copy of ``assets/`` yet, so a package installed elsewhere must point ``$DEXWARP_ASSETS`` at a
+  checkout's ``assets/``.
+* Cache (CoACD decompositions of user meshes): ``$DEXWARP_CACHE``, else ``~/.cache/dexwarp``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+DATA_ENV = "DEXWARP_DATA"
+ASSETS_ENV = "DEXWARP_ASSETS"
+CACHE_ENV = "DEXWARP_CACHE"
+
+_PACKAGE_DIR = Path(__file__).resolve().parent
+
+# Relative locations inside the data folder (/work/shared/data/README.md) and the assets folder.
+OFFICIAL_HAND_RELPATH = Path("linkerhand_o6/right/linkerhand_o6_right6d.urdf")
+BUILTIN_HAND_RELPATH = Path("hand/o6_builtin.urdf")
+
+
+def _env_dir(var: str) -> Path | None:
+    """The folder named by environment variable ``var``; an error if it is set but is not a folder."""
+    value = os.environ.get(var)
+    if not value:
+        return None
+    path = Path(value).expanduser()
+    if not path.is_dir():
+        raise FileNotFoundError(f"${var} = {value!r} is not a folder")
+    return path.resolve()
+
+
+def repo_root() -> Path | None:
+    """The source checkout holding this package (the nearest folder above it with a ``pyproject.toml``), or
+    None for an installed package."""
+    for folder in _PACKAGE_DIR.parents:
+        if (folder / "pyproject.toml").is_file():
+            return folder
+    return None
+
+
+def data_dir() -> Path | None:
+    """The reference-data folder: ``$DEXWARP_DATA``, else ``<repo>/../shared/data`` if it exists, else None.
+
+    Raises FileNotFoundError when ``$DEXWARP_DATA`` is set but is not a folder (a typo should not silently
+    turn into "no data")."""
+    explicit = _env_dir(DATA_ENV)
+    if explicit is not None:
+        return explicit
+    root = repo_root()
+    if root is not None:
+        candidate = root.parent / "shared" / "data"
+        if candidate.is_dir():
+            return candidate.resolve()
+    return None
+
+
+def graspm3_dir() -> Path | None:
+    """``<data>/graspm3`` (trajectories, meshdata, Isaac labels) when the data folder has it, else None."""
+    data = data_dir()
+    if data is None or not (data / "graspm3").is_dir():
+        return None
+    return data / "graspm3"
+
+
+# An ``assets/`` folder is dexwarp's when it holds one of these (so an unrelated ``assets/`` higher up, e.g.
+# beside a virtual environment, is not taken for it).
+_ASSET_MARKERS = ("objects", "hand")
+
+
+def assets_dir() -> Path:
+    """The built-in assets folder: ``$DEXWARP_ASSETS``, else the first ``assets/`` holding ``objects/`` or
+    ``hand/`` found searching upward from this package (in a checkout: ``<repo>/assets``). Raises
+    FileNotFoundError naming every place looked at."""
+    explicit = _env_dir(ASSETS_ENV)
+    if explicit is not None:
+        return explicit
+    looked = []
+    for folder in _PACKAGE_DIR.parents:
+        candidate = folder / "assets"
+        looked.append(str(candidate))
+        if any((candidate / marker).is_dir() for marker in _ASSET_MARKERS):
+            return candidate
+    raise FileNotFoundError(
+        "dexwarp's built-in assets folder was not found: no 'assets/' with objects/ or hand/ in "
+        + ", ".join(looked)
+        + f". Installed packages do not ship it yet; set ${ASSETS_ENV} to a checkout's assets/ folder."
+    )
+
+
+def official_hand_urdf() -> Path | None:
+    """The challenge's hand, ``<data>/linkerhand_o6/right/linkerhand_o6_right6d.urdf``, when present."""
+    data = data_dir()
+    if data is None:
+        return None
+    path = data / OFFICIAL_HAND_RELPATH
+    return path if path.is_file() else None
+
+
+def builtin_hand_urdf() -> Path:
+    """The project's own O6 model, ``assets/hand/o6_builtin.urdf`` (it may not exist; see resolve_hand)."""
+    return assets_dir() / BUILTIN_HAND_RELPATH
+
+
+def resolve_hand(path: str | os.PathLike[str] | None = None) -> tuple[Path, str]:
+    """The hand URDF to simulate and a label saying which one it is.
+
+    ``path`` given → that file ("user URDF (...)"); else the official URDF from the data folder ("official
+    URDF (...)"); else the built-in model ("built-in hand (...)"). Raises FileNotFoundError when the chosen or
+    every candidate file is missing, naming what was looked for."""
+    if path is not None:
+        user = Path(path).expanduser()
+        if not user.is_file():
+            raise FileNotFoundError(f"hand URDF {str(user)!r} does not exist")
+        return user.resolve(), f"user URDF ({user.resolve()})"
+    official = official_hand_urdf()
+    if official is not None:
+        return official, f"official URDF ({official})"
+    looked = [f"${DATA_ENV}/{OFFICIAL_HAND_RELPATH}"]
+    try:
+        builtin = builtin_hand_urdf()
+    except FileNotFoundError as exc:
+        looked.append(f"assets/{BUILTIN_HAND_RELPATH} ({exc})")
+    else:
+        if builtin.is_file():
+            return builtin, f"built-in hand ({builtin})"
+        looked.append(str(builtin))
+    raise FileNotFoundError("no hand URDF found; looked for " + ", ".join(looked) + "; pass one explicitly")
+
+
+def cache_dir() -> Path:
+    """Where derived files are cached: ``$DEXWARP_CACHE``, else ``~/.cache/dexwarp``. Not created here."""
+    value = os.environ.get(CACHE_ENV)
+    if value:
+        return Path(value).expanduser()
+    return Path.home() / ".cache" / "dexwarp"

@@ -1,0 +1,185 @@
+"""``dexwarp replay``: the challenge's demo filter (task-spec §7.3 step 5) on the dexwarp engine.
+
+Every trajectory is replayed open-loop: frame 0 is the reset pose, frames 1..69 are the plan, one frame per
+control step. Trajectories are canonicalised first, as Isaac's filter did (task-spec §6): with the `challenge`
+profile the Euler angles are re-wrapped exactly like Isaac (keeping its 2π jumps); with `physical` they are
+unwrapped. With Isaac's labels (``isaac_replay_labels.json``) the report adds the confusion matrix and the
+per-trajectory agreement; with Isaac's success traces (``isaac_success_traces.json``) it adds, on Isaac's known
+successes, the share reproduced, the object-height RMS difference and the settled-height difference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import data, objects, paths
+
+
+@dataclass
+class ReplaySet:
+    """Episodes of a replay: per episode its object name and trajectory index, and the engine batch."""
+
+    names: list[str]
+    traj_index: np.ndarray
+    batch: Any
+
+
+def build(traj_dir: Path, names: list[str], ids: dict[str, int], profile: str, mass: float, friction: float,
+          max_per_object: int | None = None) -> ReplaySet:
+    from . import engine as engine_mod
+
+    ep_names, idx, seqs, scale, rot = [], [], [], [], []
+    for name in names:
+        traj = data.load_trajectories(traj_dir / f"{name}.npy").canonicalised(rewrap=profile == "challenge")
+        count = len(traj) if max_per_object is None else min(len(traj), max_per_object)
+        for b in range(count):
+            ep_names.append(name)
+            idx.append(b)
+            seqs.append(traj.grasp_seqs[b])
+            scale.append(traj.obj_scale[b])
+            rot.append(traj.obj_rotmat[b])
+    seqs_a = np.stack(seqs)
+    n = len(ep_names)
+    batch = engine_mod.Batch(
+        object_id=np.array([ids[n_] for n_ in ep_names], dtype=np.int64), scale=np.array(scale, dtype=np.float64),
+        rotation=np.stack(rot).astype(np.float64), reset_command=seqs_a[:, 0], plans=seqs_a[:, 1:],
+        lengths=np.full(n, seqs_a.shape[1] - 1, dtype=np.int64), mass=np.full(n, mass),
+        friction=np.full(n, friction))
+    return ReplaySet(ep_names, np.array(idx), batch)
+
+
+def confusion(ours: np.ndarray, labels: list[str | None]) -> dict[str, Any]:
+    """Confusion matrix of our success against Isaac's labels, on labelled (success/failure) episodes."""
+    lab = np.array([lbl if lbl in ("success", "failure") else "" for lbl in labels])
+    known = lab != ""
+    isaac = lab == "success"
+    m = {
+        "both_success": int(np.sum(known & isaac & ours)), "both_failure": int(np.sum(known & ~isaac & ~ours)),
+        "dexwarp_success_isaac_failure": int(np.sum(known & ~isaac & ours)),
+        "dexwarp_failure_isaac_success": int(np.sum(known & isaac & ~ours)),
+    }
+    n = int(known.sum())
+    m["labelled"] = n
+    m["agreement"] = (m["both_success"] + m["both_failure"]) / n if n else None
+    m["isaac_success_rate"] = float(isaac[known].mean()) if n else None
+    m["dexwarp_success_rate_on_labelled"] = float(ours[known].mean()) if n else None
+    m["isaac_successes_reproduced"] = m["both_success"] / int((known & isaac).sum()) if (known & isaac).any() else None
+    return m
+
+
+def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> dict[str, Any]:
+    """On Isaac's known successes: reproduced share, object-height RMS (frames 0..69) and settled-height error."""
+    rms, settled, reproduced = [], [], []
+    rows = res["trace_index"].tolist()
+    for i, (name, b) in enumerate(zip(rs.names, rs.traj_index.tolist())):
+        tr = traces.get((name, b))
+        if tr is None or i not in rows:
+            continue
+        z = res["trace_obj_pose"][rows.index(i), :, 2]
+        isaac_z = np.asarray(tr.object_z)
+        k = min(len(z), len(isaac_z))
+        rms.append(float(np.sqrt(np.mean((z[:k] - isaac_z[:k]) ** 2))))
+        settled.append(float(abs(res["settled_pos"][i, 2] - tr.settled_z)))
+        reproduced.append(bool(res["success"][i]))
+    if not rms:
+        return {"episodes": 0}
+    rep = np.array(reproduced)
+    rms_a, set_a = np.array(rms), np.array(settled)
+    return {
+        "episodes": len(rms), "reproduced": float(rep.mean()),
+        "height_rms_m": {"median": float(np.median(rms_a)), "mean": float(rms_a.mean()),
+                         "median_on_reproduced": float(np.median(rms_a[rep])) if rep.any() else None,
+                         "share_within_2cm_on_reproduced": float(np.mean(rms_a[rep] <= 0.02)) if rep.any() else None},
+        "settled_abs_err_m": {"median": float(np.median(set_a)), "p90": float(np.quantile(set_a, 0.9)),
+                              "share_within_2mm": float(np.mean(set_a <= 0.002))},
+    }
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="the challenge's demo filter: replay trajectories open-loop",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    g3 = paths.graspm3_dir()
+    p.add_argument("--hand", help="hand URDF (default: official URDF under $DEXWARP_DATA, else the built-in hand)")
+    p.add_argument("--meshdata", default=str(g3 / "meshdata") if g3 else None, help="GraspM3 meshdata folder")
+    p.add_argument("--trajectories", default=str(g3 / "trajectories") if g3 else None,
+                   help="GraspM3 trajectories folder")
+    p.add_argument("--objects", nargs="*", help="object names (default: all in --trajectories)")
+    p.add_argument("--labels", help="isaac_replay_labels.json, for agreement with Isaac Gym")
+    p.add_argument("--traces", help="isaac_success_traces.json, for height-trace fidelity on Isaac's successes")
+    p.add_argument("--profile", default="challenge", choices=("physical", "challenge"))
+    p.add_argument("--config", help="JSON file of task-config overrides")
+    p.add_argument("--max-per-object", type=int, default=None)
+    p.add_argument("--num-threads", type=int, default=None)
+    p.add_argument("--json", dest="json_path", help="write the report to this JSON file")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from . import engine as engine_mod
+
+    if not args.meshdata or not args.trajectories:
+        raise SystemExit("replay: --meshdata and --trajectories are required (no $DEXWARP_DATA/graspm3 found)")
+    traj_dir = Path(args.trajectories)
+    names = args.objects or data.list_objects(traj_dir)
+    overrides = json.loads(Path(args.config).read_text()) if args.config else {}
+    engine, hand_label = engine_mod.make_engine(args.hand, {"profile": args.profile, **overrides})
+    objs = objects.from_graspm3(args.meshdata, names)
+    ids = dict(zip(objs.names, objs.register(engine)))
+    cfg = engine_mod.task_config(engine)
+    rs = build(traj_dir, names, ids, args.profile, cfg["object"]["default_mass"], cfg["object"]["default_friction"],
+               args.max_per_object)
+    traces = data.load_success_traces(args.traces) if args.traces else {}
+    record = np.array([(n, b) in traces for n, b in zip(rs.names, rs.traj_index.tolist())], dtype=bool)
+    print(f"hand: {hand_label}; profile {args.profile}; {len(rs.names)} trajectories of {len(names)} objects")
+    res = engine_mod.rollout_chunks(engine, rs.batch, record=record if record.any() else None,
+                                    num_threads=args.num_threads, progress=not args.no_progress, desc="replay")
+    success, held = res["success"].astype(bool), res["held"].astype(bool)
+    episodes = [{"object": n, "traj_index": int(b), "success": bool(s), "held": bool(h),
+                 "final_lift_m": float(fl), "status": r or "ok"}
+                for n, b, s, h, fl, r in zip(rs.names, rs.traj_index, success, held, res["final_lift"],
+                                              res["status_reason"])]
+    labels = data.load_labels(args.labels) if args.labels else None
+    per_object = {}
+    for name in names:
+        m = np.array([n == name for n in rs.names])
+        entry = {"episodes": int(m.sum()), "success_rate": float(success[m].mean()), "held_rate": float(held[m].mean())}
+        if labels is not None:
+            lab = [labels.get(name, int(b)) for b in rs.traj_index[m]]
+            known = [x.label for x in lab if x is not None and x.label in ("success", "failure")]
+            entry["isaac_success_rate"] = (sum(x == "success" for x in known) / len(known)) if known else None
+        per_object[name] = entry
+    overall: dict[str, Any] = {"episodes": len(rs.names), "success_rate": float(success.mean()),
+                               "held_rate": float(held.mean()), "diverged": int(np.sum(res["status"] != 0)),
+                               "agreement_with_labels": None}
+    report: dict[str, Any] = {"hand": hand_label, "profile": args.profile, "overall": overall,
+                              "per_object": per_object, "episodes": episodes}
+    if labels is not None:
+        lab = [labels.get(n, int(b)) for n, b in zip(rs.names, rs.traj_index)]
+        conf = confusion(success, [x.label if x is not None else None for x in lab])
+        overall["agreement_with_labels"] = conf["agreement"]
+        report["labels"] = conf
+    if traces:
+        report["isaac_success_traces"] = trace_fidelity(rs, res, traces)
+    print(f"success {overall['success_rate']:.1%}  held {overall['held_rate']:.1%}  "
+          f"diverged {overall['diverged']}  ({overall['episodes']} episodes)")
+    if labels is not None:
+        c = report["labels"]
+        print(f"vs Isaac on {c['labelled']} labelled: agreement {c['agreement']:.1%}; Isaac success "
+              f"{c['isaac_success_rate']:.1%} vs dexwarp {c['dexwarp_success_rate_on_labelled']:.1%}; "
+              f"confusion (both ok {c['both_success']}, both fail {c['both_failure']}, dexwarp-only "
+              f"{c['dexwarp_success_isaac_failure']}, isaac-only {c['dexwarp_failure_isaac_success']})")
+    if traces and report["isaac_success_traces"]["episodes"]:
+        t = report["isaac_success_traces"]
+        print(f"on {t['episodes']} Isaac successes: reproduced {t['reproduced']:.1%}; height RMS median "
+              f"{t['height_rms_m']['median'] * 100:.2f} cm; settled |dz| median "
+              f"{t['settled_abs_err_m']['median'] * 1000:.2f} mm (within 2 mm: {t['settled_abs_err_m']['share_within_2mm']:.1%})")
+    if args.json_path:
+        Path(args.json_path).write_text(json.dumps(report, indent=1))
+    return 0

@@ -1,0 +1,92 @@
+"""Learning configs: defaults from the method, TOML round trip, unknown keys and bad values named."""
+
+import math
+
+import pytest
+
+from dexwarp_rs.config import ConfigError, PPOConfig, RunConfig, load_config
+
+
+def test_defaults_are_the_methods_constants():
+    cfg = RunConfig().validate()
+    # method.md §4–5
+    assert cfg.policy.hidden_sizes == (1024, 1024, 512, 512)
+    assert cfg.policy.activation == "elu"
+    assert cfg.policy.projection_dim == 128
+    assert cfg.policy.init_sigma == 0.8
+    assert cfg.encoder.num_points == 512
+    assert cfg.ppo.clip_eps == 0.2 and cfg.ppo.value_coef == 2.0 and cfg.ppo.max_grad_norm == 1.0
+    assert cfg.ppo.kl_target == 0.016 and cfg.ppo.lr_factor == 1.5
+    assert (cfg.ppo.lr_min, cfg.ppo.lr_max, cfg.ppo.lr_init) == (1e-5, 1e-2, 3e-4)
+    assert cfg.train.reward == "success_and_held"
+    # method.md §6
+    assert cfg.evaluate.easy_mass == 0.02 and cfg.evaluate.easy_friction == 20.0
+    assert cfg.evaluate.hard_mass_range == (0.02, 0.2) and cfg.evaluate.hard_friction_range == (1.0, 20.0)
+    assert math.isclose(cfg.policy.hidden_gain, math.sqrt(2))
+
+
+def test_toml_round_trip(tmp_path):
+    cfg = RunConfig()
+    cfg.ppo.epochs = 3
+    cfg.ppo.kl_estimator = "k3"
+    cfg.policy.hidden_sizes = (64, 32)
+    cfg.train.objects = ("a", 'quote"d', "back\\slash")
+    cfg.train.held_out = ("b",)
+    cfg.train.reward = "held"
+    cfg.evaluate.hard_mass_range = (0.03, 0.1)
+    cfg.pretrain.lr = 1.2345678901234567e-4
+    path = tmp_path / "run.toml"
+    path.write_text(cfg.to_toml())
+    back = load_config(path)
+    assert back == cfg
+    assert back.to_toml() == cfg.to_toml()
+
+
+def test_partial_file_keeps_defaults_and_int_is_accepted_as_float(tmp_path):
+    path = tmp_path / "run.toml"
+    path.write_text("[ppo]\nvalue_coef = 3\n[train]\niterations = 7\n")
+    cfg = load_config(path)
+    assert cfg.ppo.value_coef == 3.0 and isinstance(cfg.ppo.value_coef, float)
+    assert cfg.train.iterations == 7
+    assert cfg.ppo.clip_eps == 0.2
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("[ppo]\nclipp_eps = 0.1\n", "unknown key 'ppo.clipp_eps'"),
+        ("[ppoo]\nclip_eps = 0.1\n", "unknown section 'ppoo'"),
+        ("[ppo]\nepochs = 1.5\n", "ppo.epochs must be an integer"),
+        ("[ppo]\nepochs = 0\n", "ppo.epochs must be a positive integer"),
+        ("[ppo]\nadaptive_lr = 1\n", "ppo.adaptive_lr must be true or false"),
+        ("[ppo]\nlr_init = 0.5\n", "ppo.lr_init"),
+        ("[ppo]\nkl_estimator = 'exact'\n", "ppo.kl_estimator"),
+        ("[train]\nreward = 'lift'\n", "train.reward"),
+        ("[train]\nobjects = ['a']\nheld_out = ['a']\n", "share ['a']"),
+        ("[policy]\nhidden_sizes = [64, -1]\n", "policy.hidden_sizes"),
+        ("[policy]\nactivation = 'gelu'\n", "policy.activation"),
+        ("[evaluate]\nhard_mass_range = [0.2, 0.02]\n", "evaluate.hard_mass_range"),
+        ("[evaluate]\nhard_mass_range = [0.2]\n", "evaluate.hard_mass_range must have 2 elements"),
+        ("ppo = 3\n", "[ppo] must be a table"),
+        ("[ppo\n", "not valid TOML"),
+    ],
+)
+def test_bad_files_name_the_field_and_file(tmp_path, text, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_config(path)
+    assert needle in str(e.value)
+    assert str(path) in str(e.value)
+
+
+def test_missing_file():
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config("/nonexistent/run.toml")
+
+
+def test_direct_validation_names_the_field():
+    with pytest.raises(ConfigError, match="ppo.lr_min"):
+        PPOConfig(lr_min=1e-2, lr_max=1e-3).validate()
+    with pytest.raises(ConfigError, match="ppo.clip_eps"):
+        PPOConfig(clip_eps=float("nan")).validate()

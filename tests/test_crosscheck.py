@@ -1,0 +1,390 @@
+"""The MuJoCo cross-check: its model pieces against independent computations, the MuJoCo scene's sanity
+(free-space wrist tracking, settle height against the rapier engine) and ``dexwarp crosscheck`` on a few
+episodes."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dexwarp_rs import crosscheck as xc
+
+# ------------------------------------------------------------------------------------------------------------
+# Test doubles: a task config in the engine's format and a two-joint "hand" (one slide, one hinge, then a
+# coupled hinge), small enough that its dynamics have closed forms.
+# ------------------------------------------------------------------------------------------------------------
+
+TASK_CONFIG = {
+    "profile": "physical",
+    "timing": {"physics_dt": 1 / 120, "steps_per_control": 6, "steps_before_object": 2, "warmup_steps": 120},
+    "scene": {"gravity": 9.81, "hand_root": [0, 0, 0.6], "wrist_z_offset": 0.0025, "table_size": [1, 1, 0.6],
+              "table_friction": 1.0, "ground_friction": 1.0},
+    "object": {"default_mass": 0.02, "default_friction": 20.0, "other_pieces_friction": 1.0, "density": 1000.0,
+               "spawn_clearance": 0.005, "hull_budget": 64},
+    "criteria": {"goal": [0, 0, 0.9], "goal_radius": 0.12, "goal_height_rule": True, "in_box_half_xy": 1.5,
+                 "in_box_z_max": 2.0, "held_min_lift": 0.2, "touch_distance": 0.002},
+    "hand": {"link_linear_damping": 50.0, "link_angular_damping": 1.0, "friction": 1.0, "wrist_target_limit": 10.0},
+    "contact": {"friction_combine": "max"},
+    "quirks": {"friction_first_piece_only": False, "keep_density_inertia": False, "drive_effort_limits": True,
+               "wrist_angle_limits": False},
+}
+
+
+def cube(half: float, centre=(0.0, 0.0, 0.0)) -> np.ndarray:
+    c = np.asarray(centre, dtype=float)
+    return np.array([[x, y, z] for x in (-half, half) for y in (-half, half) for z in (-half, half)]) + c
+
+
+def box_points(hx: float, hy: float, hz: float) -> np.ndarray:
+    return np.array([[x, y, z] for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)])
+
+
+def toy_hand(slide_kp=4e4, slide_kd=80.0, slide_fmax=1000.0) -> dict:
+    """root → slide x (command 0) → body A (10 g) → hinge y (command 8) → body B → coupled hinge (0.5×) → C."""
+    def link(name, mass, colliders=()):
+        return {"name": name, "mass": mass, "com": [0, 0, 0],
+                "inertia": [[1e-5, 0, 0], [0, 1e-5, 0], [0, 0, 1e-5]], "colliders": list(colliders)}
+
+    def joint(name, kind, parent, child, pos, axis, lo, hi, kp, kd, fmax, command):
+        return {"name": name, "kind": kind, "parent": parent, "child": child, "pos": pos, "quat_xyzw": [0, 0, 0, 1],
+                "axis": axis, "lower": lo, "upper": hi, "stiffness": kp, "damping": kd, "max_force": fmax,
+                "armature": 0.0, "command": command}
+
+    box = {"pos": [0, 0, 0], "quat_xyzw": [0, 0, 0, 1], "type": "box", "half_extents": [0.01, 0.01, 0.01]}
+    return {
+        "source": "toy", "root_pos": [0, 0, 0.6], "wrist_offset": [0, 0, 0.6025],
+        "link_linear_damping": 50.0, "link_angular_damping": 1.0,
+        "links": [link("root", 0.0), link("a", 0.01, [box]), link("b", 0.005), link("c", 0.005)],
+        "joints": [
+            joint("slide", "prismatic", 0, 1, [0, 0, 0], [1, 0, 0], -5, 5, slide_kp, slide_kd, slide_fmax,
+                  {"action": 0}),
+            joint("hinge", "revolute", 1, 2, [0, 0, 0.05], [0, 1, 0], 0.0, 1.6, 1e4, 20.0, 500.0, {"action": 8}),
+            joint("dip", "revolute", 2, 3, [0, 0, 0.04], [0, 1, 0], 0.0, 1.0, 1e4, 20.0, 500.0,
+                  {"coupled": 1, "ratio": 0.5}),
+        ],
+    }
+
+
+# ------------------------------------------------------------------------------------------------------------
+# Pure pieces
+# ------------------------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=40, deadline=None)
+@given(hx=st.floats(0.1, 1.0), hy=st.floats(0.1, 1.0), hz=st.floats(0.1, 1.0), scale=st.floats(0.03, 0.2),
+       mass=st.floats(0.01, 0.3))
+def test_box_mass_properties_match_the_closed_form(hx, hy, hz, scale, mass):
+    density = 1000.0
+    m, com, inertia = xc.object_mass_properties([box_points(hx, hy, hz)], scale, density, mass,
+                                                keep_density_inertia=True)
+    a, b, c = 2 * hx * scale, 2 * hy * scale, 2 * hz * scale
+    m1000 = density * a * b * c
+    expected = m1000 / 12 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
+    assert m == mass
+    np.testing.assert_allclose(com, 0.0, atol=1e-12)
+    np.testing.assert_allclose(inertia, expected, rtol=1e-9, atol=1e-15)
+    _, _, scaled = xc.object_mass_properties([box_points(hx, hy, hz)], scale, density, mass,
+                                             keep_density_inertia=False)
+    np.testing.assert_allclose(scaled, expected * mass / m1000, rtol=1e-9, atol=1e-18)
+
+
+def test_two_half_boxes_combine_like_the_whole_box():
+    left = box_points(0.25, 0.5, 0.5) + [-0.25, 0, 0]
+    right = box_points(0.25, 0.5, 0.5) + [0.25, 0, 0]
+    whole = xc.object_mass_properties([box_points(0.5, 0.5, 0.5)], 0.1, 1000.0, 0.02, True)
+    halves = xc.object_mass_properties([left, right], 0.1, 1000.0, 0.02, True)
+    np.testing.assert_allclose(halves[1], whole[1], atol=1e-12)
+    np.testing.assert_allclose(halves[2], whole[2], rtol=1e-9, atol=1e-15)
+    # an off-centre cube: the com is its centre
+    _, com, _ = xc.object_mass_properties([cube(0.1, (0.3, -0.2, 0.1))], 2.0, 1000.0, 0.02, False)
+    np.testing.assert_allclose(com, [0.6, -0.4, 0.2], atol=1e-12)
+
+
+def test_friction_combine_rules():
+    assert xc.combine_friction("max", 20.0, 1.0) == 20.0
+    assert xc.combine_friction("min", 20.0, 1.0) == 1.0
+    assert xc.combine_friction("average", 20.0, 1.0) == 10.5
+    assert xc.combine_friction("multiply", 20.0, 0.5) == 10.0
+    assert xc.combine_friction("geometric_mean", 4.0, 1.0) == 2.0
+    with pytest.raises(ValueError, match="friction_combine"):
+        xc.combine_friction("sum", 1.0, 1.0)
+
+
+def test_success_latch_follows_the_challenge_rule():
+    p = xc.TaskParams.from_config(TASK_CONFIG)
+    up = xc._success_update
+    assert up(p, False, np.array([0.0, 0.0, 0.79]))  # inside the 12 cm ball
+    assert not up(p, False, np.array([0.0, 0.0, 0.77]))
+    assert up(p, False, np.array([1.0, 0.0, 0.9]))  # above the goal height, far off-centre
+    assert up(p, True, np.array([0.0, 0.0, 0.62]))  # latched stays latched
+    assert not up(p, True, np.array([1.6, 0.0, 0.62]))  # ... and clears outside the box
+    assert not up(p, True, np.array([0.0, 0.0, 2.0]))
+
+
+def test_task_config_errors_name_the_section_and_field():
+    bad = copy.deepcopy(TASK_CONFIG)
+    del bad["criteria"]["goal_radius"]
+    with pytest.raises(KeyError, match=r"task_config\.criteria: missing field 'goal_radius'"):
+        xc.TaskParams.from_config(bad)
+    bad = copy.deepcopy(TASK_CONFIG)
+    bad["timing"]["physics_dt"] = -1.0
+    with pytest.raises(ValueError, match=r"task_config\.timing\.physics_dt"):
+        xc.TaskParams.from_config(bad)
+    bad = copy.deepcopy(TASK_CONFIG)
+    bad["contact"]["friction_combine"] = "sum"
+    with pytest.raises(ValueError, match=r"task_config\.contact\.friction_combine"):
+        xc.TaskParams.from_config(bad)
+    with pytest.raises(KeyError, match="missing section 'quirks'"):
+        xc.TaskParams.from_config({k: v for k, v in TASK_CONFIG.items() if k != "quirks"})
+
+
+def test_hand_description_errors_name_the_field():
+    hand = toy_hand()
+    del hand["joints"][1]["stiffness"]
+    with pytest.raises(KeyError, match=r"hand_desc\.joints\[1\]: missing field 'stiffness'"):
+        xc.HandSpec.parse(hand)
+    hand = toy_hand()
+    hand["joints"][2]["command"] = {"coupled": 2, "ratio": 1.0}
+    with pytest.raises(ValueError, match="coupled to a joint that is itself coupled"):
+        xc.HandSpec.parse(hand)
+    hand = toy_hand()
+    hand["joints"][0]["axis"] = [0, 0, 0]
+    with pytest.raises(ValueError, match=r"hand_desc\.joints\[0\]\.axis: zero vector"):
+        xc.HandSpec.parse(hand)
+    hand = toy_hand()
+    hand["links"][1]["colliders"][0]["type"] = "cone"
+    with pytest.raises(ValueError, match=r"hand_desc\.links\[1\]\.colliders\[0\]\.type"):
+        xc.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, 20.0)
+
+
+@settings(max_examples=50, deadline=None)
+@given(cmd=st.lists(st.floats(-12.0, 12.0), min_size=12, max_size=12))
+def test_joint_targets_add_the_wrist_offset_couple_and_clamp(cmd):
+    spec = xc.HandSpec.parse(toy_hand())
+    p = xc.TaskParams.from_config(TASK_CONFIG)
+    c = np.array(cmd)
+    t = spec.targets(c, p)
+    # slide: command 0 + (wrist_offset − root).x = 0, clamped to ±wrist_target_limit
+    assert t[0] == pytest.approx(np.clip(c[0], -10.0, 10.0))
+    hinge = np.clip(c[8], 0.0, 1.6)
+    assert t[1] == pytest.approx(hinge)
+    # the coupled joint follows 0.5 × the driver's unclamped target, then its own limits
+    assert t[2] == pytest.approx(np.clip(0.5 * c[8], 0.0, 1.0))
+    batch = spec.targets(np.stack([c, c]), p)
+    np.testing.assert_array_equal(batch, np.stack([t, t]))
+
+
+# ------------------------------------------------------------------------------------------------------------
+# The MuJoCo side on the toy hand: drive law, effort limit, link damping, contact filtering
+# ------------------------------------------------------------------------------------------------------------
+
+
+def toy_scene(**hand_kw) -> xc.MujocoScene:
+    hand = toy_hand(**hand_kw)
+    model = xc.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, 20.0)
+    return xc.MujocoScene(model, hand, TASK_CONFIG)
+
+
+def test_pd_drive_settles_on_target_and_effort_limit_caps_the_force():
+    scene = toy_scene(slide_kp=4e4, slide_kd=80.0, slide_fmax=50.0)
+    targets = np.zeros(3)
+    scene.reset(targets)
+    far = np.array([0.2, 0.5, 0.25])
+    # Saturated: a 0.2 m error at kp = 4e4 asks for 8 kN; the drive gives at most 50 N, so the 25 g chain
+    # (slide carries a, b, c) accelerates at about F / m (minus damping) in the first MuJoCo step.
+    scene.physics_step(far)
+    force = scene.data.actuator_force[0]
+    assert abs(force) <= 50.0 + 1e-6
+    for _ in range(240):
+        assert scene.physics_step(far) == ""
+    np.testing.assert_allclose(scene.joint_pos(), far, atol=1e-4)
+
+
+def test_link_damping_becomes_joint_damping_on_the_slide():
+    scene = toy_scene()
+    scene.reset(np.zeros(3))
+    slide_dof = scene.dadr[0]
+    moving_mass = 0.01 + 0.005 + 0.005
+    # exact for a prismatic joint: c_lin × the mass it carries
+    assert scene.model.dof_damping[slide_dof] == pytest.approx(50.0 * moving_mass, rel=1e-9)
+
+
+def test_hand_touches_only_the_object():
+    scene = toy_scene()
+    m = scene.model
+    table = m.geom("table").id
+    hand_geom = scene.hand_geoms[0]
+    obj_geom = scene.object_geoms[0]
+
+    def collide(a, b):
+        return bool((m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a]))
+
+    assert collide(hand_geom, obj_geom)
+    assert collide(obj_geom, table)
+    assert not collide(hand_geom, table)
+    assert not collide(hand_geom, hand_geom)
+
+
+def test_friction_on_the_first_piece_only_quirk_and_explicit_pairs():
+    pieces = [cube(0.25, (-0.25, 0, 0)), cube(0.25, (0.25, 0, 0))]
+    cfg = copy.deepcopy(TASK_CONFIG)
+    cfg["quirks"]["friction_first_piece_only"] = True
+    m = xc.build_model(toy_hand(), cfg, pieces, 0.05, np.eye(3), 0.02, 20.0)
+    assert m.geom_friction[m.geom("object/0").id][0] == 20.0
+    assert m.geom_friction[m.geom("object/1").id][0] == 1.0  # other_pieces_friction
+    cfg["contact"]["friction_combine"] = "average"
+    m = xc.build_model(toy_hand(), cfg, pieces, 0.05, np.eye(3), 0.02, 20.0)
+    table = m.geom("table").id
+    piece0 = m.geom("object/0").id
+    pairs = {frozenset((int(a), int(b))): float(f[0]) for a, b, f in zip(m.pair_geom1, m.pair_geom2, m.pair_friction)}
+    assert pairs[frozenset((piece0, table))] == pytest.approx(10.5)  # (20 + 1) / 2, as rapier's Average
+    assert m.geom_contype[piece0] == 0 and m.geom_conaffinity[piece0] == 0  # pairs only
+
+
+def test_a_mujoco_blow_up_is_a_failed_diverged_episode():
+    import mujoco
+
+    scene = toy_scene()
+    # Explicit Euler cannot hold kp = 1e4 N·m/rad on 1e-5 kg·m² at 1/720 s (h·ω ≈ 44): MuJoCo's bad-qacc
+    # auto-reset fires, and the episode must end as diverged and failed, not carry on from the reset state.
+    scene.model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    away = np.zeros(12)
+    away[0] = 0.5
+    plan = np.tile(away, (5, 1))
+    plan[:, 8] = 1.5
+    res = xc.run_episode(scene, away, plan, spawn_min_z=-0.025, rotation=np.eye(3))
+    assert res["status"] == 1
+    assert "mjWARN_BAD" in res["status_reason"] or "non-finite" in res["status_reason"]
+    assert not res["success"] and not res["held"]
+    assert res["steps"] < 2 + 120 + 5 * 6
+
+
+def test_object_dropped_on_the_table_settles_at_table_top_minus_min_z():
+    scene = toy_scene()
+    pieces_min_z = -0.5 * 0.05
+    rot = np.eye(3)
+    away = np.zeros(12)
+    away[0] = 0.5  # the toy hand's box starts at the object's spawn point: slide it 0.5 m away
+    res = xc.run_episode(scene, away, np.tile(away, (2, 1)), spawn_min_z=pieces_min_z, rotation=rot)
+    assert res["status"] == 0, res["status_reason"]
+    assert res["settled_pos"][2] == pytest.approx(0.6 - pieces_min_z, abs=2e-4)
+    assert res["steps"] == 2 + 120 + 2 * 6
+    assert not res["success"] and res["success_step"] == -1
+
+
+# ------------------------------------------------------------------------------------------------------------
+# The MuJoCo scene of the real hand against the rapier engine (needs the built extension and the data folder)
+# ------------------------------------------------------------------------------------------------------------
+
+BOTTLE = "core-bottle-cf7a79435eb5b1bdb0be98650cd7fb6f"
+BOWL = "core-bowl-a73d531b90965199e5f6d587dbc348b5"
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    # GraspM3 replays of two objects, 4 episodes; fails loudly without the data folder (DEXWARP_DATA).
+    from dexwarp_rs import paths
+
+    assert paths.graspm3_dir() is not None, "the GraspM3 sample is needed (set DEXWARP_DATA)"
+    return xc.make_scenario(object_names=[BOTTLE, BOWL], max_episodes=4)
+
+
+def _far_reset(episode) -> np.ndarray:
+    # the episode's reset command moved 0.4 m to +y: the hand cannot touch the object
+    cmd = episode.reset_command.copy()
+    cmd[1] += 0.4
+    return cmd
+
+
+def test_mujoco_wrist_tracks_its_targets_in_free_space(scenario):
+    e = scenario.episodes[0]
+    reset = _far_reset(e)
+    # 10 cm along x and 5 cm up in 20 control steps, a 0.3 rad yaw, then 10 steps holding the last frame
+    plan = np.repeat(reset[None], 30, axis=0)
+    ramp = np.minimum(np.arange(1, 31) / 20.0, 1.0)
+    plan[:, 0] += 0.10 * ramp
+    plan[:, 2] += 0.05 * ramp
+    plan[:, 5] += 0.3 * ramp
+    scene = xc.mujoco_scene(scenario.hand_desc, scenario.task_config, scenario.objects, e)
+    res = xc.run_episode(scene, reset, plan, spawn_min_z=-0.05, rotation=e.rotation, record=True)
+    assert res["status"] == 0 and not res["warnings"], res
+    palm = res["trace_palm_pose"][1:, :3]
+    commanded = plan[:, :3] + np.asarray(scenario.hand_desc["wrist_offset"])
+    err = np.linalg.norm(palm - commanded, axis=1)
+    assert err.max() < 0.003, err  # moving at up to 0.1 m/s: PD lag of a few tenths of a mm
+    assert err[-1] < 1e-4, err[-1]  # at rest: on target
+    # the same plan in the rapier engine: the two palms follow the same path
+    ep = xc.Episode("free", e.object_index, e.scale, e.rotation, reset, plan, e.mass, e.friction)
+    rapier = scenario.engine.rollout(scenario.batch([ep]), record=np.array([True]))
+    diff = np.linalg.norm(rapier["trace_palm_pose"][0][:, :3] - res["trace_palm_pose"][:, :3], axis=1)
+    assert diff.max() < 0.003, diff
+
+
+def test_object_dropped_on_the_table_settles_at_the_rapier_height(scenario):
+    episodes = [xc.Episode(e.label, e.object_index, e.scale, e.rotation, _far_reset(e), e.plan[:1], e.mass,
+                           e.friction) for e in scenario.episodes]
+    rapier = scenario.engine.rollout(scenario.batch(episodes))
+    for i, e in enumerate(episodes):
+        res = xc.run_mujoco(scenario.hand_desc, scenario.task_config, scenario.objects, e)
+        assert res["status"] == 0, res["status_reason"]
+        dz = abs(res["settled_pos"][2] - rapier["settled_pos"][i][2])
+        assert dz < 0.002, (e.label, dz)
+        # and at the challenge's settle height, table top − min_z (task-spec §2), within 1 mm
+        from dexwarp_rs import data
+
+        expect = 0.6 - data.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale)
+        assert abs(res["settled_pos"][2] - expect) < 0.001 or np.hypot(*res["settled_pos"][:2]) > 0.005, e.label
+
+
+def test_compare_counts_agreement_and_position_differences():
+    labels = ["a", "b", "c"]
+    rapier = {"success": np.array([True, False, True]), "held": np.array([True, False, False]),
+              "status": np.array([0, 0, 1], dtype=np.uint8), "status_reason": ["", "", "diverged"],
+              "final_obj_pos": np.array([[0, 0, 0.9], [0, 0, 0.65], [5, 5, 5]]),
+              "settled_pos": np.array([[0, 0, 0.65], [0, 0, 0.65], [0, 0, 0.65]]),
+              "final_lift": np.array([0.25, 0.0, 0.0]), "success_step": np.array([50, -1, 40])}
+
+    def mj(success, held, final, status=0):
+        return {"success": success, "held": held, "final_obj_pos": np.array(final), "status": status,
+                "settled_pos": np.array([0, 0, 0.651]), "final_lift": 0.0, "success_step": -1,
+                "status_reason": "", "warnings": {}}
+
+    report = xc.compare(labels, rapier, [mj(True, True, [0, 0.003, 0.9]), mj(True, False, [0, 0, 0.65]),
+                                         mj(False, False, [0, 0, 0.6])])
+    # "c" diverged in rapier, so it counts as failed there whatever its flags say: a agrees, b does not, c does
+    assert report["success_agreement"] == pytest.approx(2 / 3)
+    assert report["held_agreement"] == pytest.approx(1.0)
+    assert report["success_only_mujoco"] == 1 and report["success_only_rapier"] == 0
+    assert report["diverged"] == {"rapier": 1, "mujoco": 0}
+    # position statistics over the episodes that ran in both: 3 mm and 0 mm
+    assert report["final_pos_diff_m"]["max"] == pytest.approx(0.003)
+    assert report["final_pos_diff_m"]["median"] == pytest.approx(0.0015)
+    assert report["per_episode"][2]["final_pos_diff"] is None
+    assert "success agreement: 66.7%" in xc.format_report(report)
+
+
+def test_crosscheck_command_on_a_few_episodes(tmp_path, capsys):
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    xc.register(parser.add_subparsers())
+    out = tmp_path / "report.json"
+    args = parser.parse_args(["crosscheck", "--objects", BOTTLE, "--max-episodes", "3", "--json", str(out),
+                              "--no-progress"])
+    assert args.func(args) == 0
+    printed = capsys.readouterr().out
+    assert "success agreement:" in printed and "final object position difference" in printed
+    report = json.loads(out.read_text())
+    assert report["episodes"] == 3 and len(report["per_episode"]) == 3
+    assert 0.0 <= report["success_agreement"] <= 1.0
+    assert report["diverged"]["mujoco"] == 0
+    for ep in report["per_episode"]:
+        assert ep["episode"].startswith(BOTTLE + "#")
+        assert ep["mujoco"]["warnings"] == {}
+        # every episode starts from the same settled object in both engines
+        assert ep["settled_dz"] is not None and ep["settled_dz"] < 0.002

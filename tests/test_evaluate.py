@@ -1,0 +1,144 @@
+"""`dexwarp eval`: track physics, summaries, chunking invariance, the no-warp baseline and the report files."""
+
+import argparse
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from dexwarp_rs.config import EncoderConfig, EvalConfig, PolicyConfig, PretrainConfig, RunConfig
+from dexwarp_rs.encoder import load_encoder, pretrain, save_encoder
+from dexwarp_rs.evaluate import evaluate, summarise, track_physics
+from dexwarp_rs.policy import WarpPolicy
+from dexwarp_rs.train import CHECKPOINT_FILE, EmbeddingCache, Trainer, demo_from_record, load_checkpoint, load_training_data
+
+torch.set_num_threads(1)
+
+OBJECTS = ("ball_8", "box_cube_6")
+HELD_OUT = ("cyl_can_12",)
+
+
+def test_track_physics():
+    cfg = EvalConfig()
+    m, f = track_physics("easy", 5, cfg)
+    assert np.all(m == 0.02) and np.all(f == 20.0)
+    m, f = track_physics("hard", 4000, cfg)
+    assert 0.02 <= m.min() and m.max() <= 0.2 and 1.0 <= f.min() and f.max() <= 20.0
+    assert abs(m.mean() - 0.11) < 0.005 and abs(f.mean() - 10.5) < 0.5  # uniform: the midpoints
+    m2, f2 = track_physics("hard", 4000, cfg)
+    np.testing.assert_array_equal(m, m2)  # seeded
+    m3, _ = track_physics("hard", 4000, EvalConfig(seed=1))
+    assert not np.array_equal(m, m3)
+    with pytest.raises(ValueError, match="track"):
+        track_physics("medium", 3, cfg)
+
+
+def test_summarise_counts_by_object_and_split():
+    episodes = [("a", 0), ("a", 1), ("b", 0), ("c", 0)]
+    out = {"success": np.array([1, 0, 1, 1], bool), "held": np.array([1, 1, 0, 1], bool), "diverged": np.array([0, 0, 0, 1], bool)}
+    overall, per = summarise(episodes, out, {"a": "train", "b": "held_out"})
+    assert overall["episodes"] == 4 and overall["success_rate"] == 0.75 and overall["held_rate"] == 0.75
+    assert overall["diverged"] == 1
+    assert per["a"] == {"episodes": 2, "success_rate": 0.5, "held_rate": 1.0, "diverged": 0}
+    assert overall["object_mean_success_rate"] == pytest.approx((0.5 + 1 + 1) / 3)
+    assert overall["by_split"]["train"]["episodes"] == 2
+    assert overall["by_split"]["held_out"]["success_rate"] == 1.0
+    assert overall["by_split"]["unseen"]["episodes"] == 1
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A 1-iteration run of the real trainer (tiny networks) to evaluate."""
+    from dexwarp_rs import objects
+
+    enc_cfg = EncoderConfig(num_points=64, point_mlp=(16, 32), decoder_hidden=(32,))
+    model, _ = pretrain(list(objects.builtin(list(OBJECTS)).surface_points), enc_cfg, PretrainConfig(epochs=1, batch_size=2), progress=False)
+    enc_path = save_encoder(tmp_path_factory.mktemp("enc"), model, {})
+    cfg = RunConfig()
+    cfg.encoder = enc_cfg
+    cfg.policy = PolicyConfig(hidden_sizes=(16,), projection_dim=4)
+    cfg.ppo.epochs, cfg.ppo.minibatches = 1, 1
+    cfg.train.objects, cfg.train.held_out = OBJECTS, HELD_OUT
+    cfg.train.envs_per_object, cfg.train.iterations = 1, 1
+    cfg.train.encoder = str(enc_path)
+    cfg.train.out_dir = str(tmp_path_factory.mktemp("run"))
+    Trainer(cfg, progress=False).run()
+    return load_checkpoint(f"{cfg.train.out_dir}/{CHECKPOINT_FILE}"), f"{cfg.train.out_dir}/{CHECKPOINT_FILE}"
+
+
+def _setup(ckpt, zero_actor=False):
+    from dexwarp_rs import engine as engine_mod
+
+    cfg = RunConfig.from_dict(ckpt["config"])
+    encoder = load_encoder(ckpt["encoder"]["path"])
+    data = load_training_data("", "", OBJECTS + HELD_OUT)
+    policy = WarpPolicy(cfg.policy, encoder.latent_dim)
+    policy.load_state_dict(ckpt["policy"])
+    if zero_actor:  # μ ≡ 0: the mean action is exactly the zero action
+        head = [m for m in policy.actor if isinstance(m, torch.nn.Linear)][-1]
+        with torch.no_grad():
+            head.weight.zero_()
+            head.bias.zero_()
+    engine, _ = engine_mod.make_engine(None, {"profile": ckpt["profile"]})
+    ids = dict(zip(data.objects.names, data.objects.register(engine)))
+    split = {n: "train" for n in ckpt["split"]["train"]} | {n: "held_out" for n in ckpt["split"]["held_out"]}
+    return policy, EmbeddingCache(encoder, data), demo_from_record(ckpt["demo"]), data, engine, ids, split
+
+
+def test_chunking_does_not_change_the_report(checkpoint):
+    ckpt, _ = checkpoint
+    policy, embed, demo, data, engine, ids, split = _setup(ckpt)
+    big = evaluate(policy, embed, demo, data, engine, ids, EvalConfig(max_trajectories=2, chunk=64), ("easy", "hard"), split, progress=False)
+    small = evaluate(policy, embed, demo, data, engine, ids, EvalConfig(max_trajectories=2, chunk=4), ("easy", "hard"), split, progress=False)
+    assert big == small
+    assert big["easy"]["episodes"] == big["hard"]["episodes"] == 3 * 2
+    assert set(big["easy"]["by_split"]) == {"train", "held_out"}
+    assert big["easy"]["by_split"]["held_out"]["episodes"] == 2
+    assert set(big["no_warp_baseline"]) == {"easy", "hard"}
+    for name in OBJECTS + HELD_OUT:
+        obj = big["per_object"][name]
+        assert obj["trajectories"] == 2 and set(obj) >= {"split", "easy", "hard", "no_warp_baseline"}
+
+
+def test_zero_policy_equals_the_no_warp_baseline(checkpoint):
+    ckpt, _ = checkpoint
+    policy, embed, demo, data, engine, ids, split = _setup(ckpt, zero_actor=True)
+    r = evaluate(policy, embed, demo, data, engine, ids, EvalConfig(max_trajectories=2), ("easy",), split, progress=False)
+    for key in ("success_rate", "held_rate", "episodes"):
+        assert r["easy"][key] == r["no_warp_baseline"]["easy"][key]
+
+
+def test_cli_writes_json_and_csv(checkpoint, tmp_path):
+    from dexwarp_rs import evaluate as evaluate_mod
+
+    _, path = checkpoint
+    parser = argparse.ArgumentParser()
+    evaluate_mod.register(parser.add_subparsers())
+    out_json = tmp_path / "report.json"
+    args = parser.parse_args(["eval", "--checkpoint", path, "--objects", *OBJECTS, *HELD_OUT, "--max-trajectories", "1", "--json", str(out_json), "--out", str(tmp_path / "eval"), "--quiet"])
+    assert args.func(args) == 0
+    report = json.loads(out_json.read_text())
+    assert set(report) >= {"easy", "hard", "no_warp_baseline", "per_object"}
+    for track in ("easy", "hard"):
+        assert set(report[track]) >= {"episodes", "success_rate", "held_rate"} and report[track]["episodes"] == 3
+        assert set(report["no_warp_baseline"][track]) >= {"episodes", "success_rate", "held_rate"}
+    assert json.loads((tmp_path / "eval" / "eval.json").read_text()) == report
+    rows = list(csv.DictReader((tmp_path / "eval" / "per_object.csv").open()))
+    assert len(rows) == 3 * 2 * 2  # objects × tracks × (warp, no_warp)
+    assert {r["split"] for r in rows} == {"train", "held_out"}
+
+
+def test_cli_rejects_a_foreign_encoder(checkpoint, tmp_path):
+    from dexwarp_rs import evaluate as evaluate_mod
+    from dexwarp_rs.encoder import PointNetAutoEncoder
+
+    _, path = checkpoint
+    ckpt = load_checkpoint(path)
+    other = save_encoder(tmp_path, PointNetAutoEncoder(RunConfig.from_dict(ckpt["config"]).encoder), {})
+    parser = argparse.ArgumentParser()
+    evaluate_mod.register(parser.add_subparsers())
+    args = parser.parse_args(["eval", "--checkpoint", path, "--encoder", str(other), "--quiet"])
+    with pytest.raises(ValueError, match="is not the one"):
+        args.func(args)

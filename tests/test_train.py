@@ -1,0 +1,211 @@
+"""`dexwarp train`: episode schedule, rewards, checkpoints, outputs and exact resumption (real engine, tiny run)."""
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dexwarp_rs.config import EncoderConfig, PolicyConfig, PPOConfig, PretrainConfig, RunConfig
+from dexwarp_rs.encoder import pretrain, save_encoder
+from dexwarp_rs.train import (
+    CHECKPOINT_FILE,
+    CSV_FIELDS,
+    Trainer,
+    _cli_config,
+    episode_reward,
+    episode_schedule,
+    load_checkpoint,
+    load_training_data,
+)
+
+torch.set_num_threads(1)
+
+TRAIN_OBJECTS = ("ball_8", "box_cube_6")
+HELD_OUT = ("cyl_can_12",)
+TIMING = {"sim_seconds", "learn_seconds", "episodes_per_second"}
+
+
+# ------------------------------------------------------------------------------------------------
+# Pure pieces
+# ------------------------------------------------------------------------------------------------
+def test_schedule_rotates_every_k_iterations_and_covers_the_pool():
+    counts = {"a": 5, "b": 3}
+    first = episode_schedule(("a", "b"), counts, 0, envs_per_object=2, rotate_every=4, pool=0)
+    assert first == [("a", 0), ("a", 1), ("b", 0), ("b", 1)]
+    # constant inside a rotation window
+    for it in range(1, 4):
+        assert episode_schedule(("a", "b"), counts, it, 2, 4, 0) == first
+    # the next window moves every env on by E indices (mod the object's count)
+    assert episode_schedule(("a", "b"), counts, 4, 2, 4, 0) == [("a", 2), ("a", 3), ("b", 2), ("b", 0)]
+    seen = {("a", t) for w in range(5) for name, t in episode_schedule(("a",), counts, 4 * w, 2, 4, 0)}
+    assert seen == {("a", t) for t in range(5)}
+    # a pool restricts the indices used (the paper's stage 1: indices 0–3)
+    used = {t for w in range(10) for _, t in episode_schedule(("a",), counts, w, 3, 1, 2)}
+    assert used == {0, 1}
+
+
+def test_episode_reward_kinds_and_divergence():
+    result = {
+        "success": np.array([True, True, False, False, True]),
+        "held": np.array([True, False, True, False, True]),
+        "status": np.array([0, 0, 0, 0, 1], dtype=np.uint8),
+    }
+    np.testing.assert_array_equal(episode_reward(result, "success_and_held"), [1, 0, 0, 0, 0])
+    np.testing.assert_array_equal(episode_reward(result, "success"), [1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(episode_reward(result, "held"), [1, 0, 1, 0, 0])
+
+
+def test_training_data_split_and_errors():
+    d = load_training_data("", "", TRAIN_OBJECTS, HELD_OUT)
+    assert d.train == TRAIN_OBJECTS and d.held_out == HELD_OUT
+    assert set(d.objects.names) == set(TRAIN_OBJECTS + HELD_OUT)
+    for name in d.objects.names:
+        b = d.trajectory_count(name)
+        assert b >= 1 and d.reset_command[name].shape == (b, 12) and d.rotation[name].shape == (b, 3, 3)
+    with pytest.raises(ValueError, match=r"objects: no trajectory file .* \['no_such_object'\]"):
+        load_training_data("", "", ("no_such_object",))
+    with pytest.raises(ValueError, match="held_out_count"):
+        load_training_data("", "", TRAIN_OBJECTS, held_out_count=2)
+    with pytest.raises(FileNotFoundError, match="trajectories folder does not exist"):
+        load_training_data("", "/nonexistent/trajectories")
+
+
+# ------------------------------------------------------------------------------------------------
+# A tiny real run
+# ------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def encoder_path(tmp_path_factory):
+    """A small encoder pretrained for a few epochs on two clouds (its quality is irrelevant here)."""
+    from dexwarp_rs import objects
+
+    cfg = EncoderConfig(num_points=64, point_mlp=(16, 32), decoder_hidden=(32,))
+    clouds = list(objects.builtin(list(TRAIN_OBJECTS)).surface_points)
+    model, result = pretrain(clouds, cfg, PretrainConfig(epochs=2, batch_size=2), progress=False)
+    out = tmp_path_factory.mktemp("encoder")
+    return save_encoder(out, model, {"epochs": result["epochs"]}), cfg
+
+
+def tiny_config(out_dir: Path, encoder: tuple[Path, EncoderConfig], iterations: int) -> RunConfig:
+    cfg = RunConfig()
+    cfg.encoder = encoder[1]
+    cfg.policy = PolicyConfig(hidden_sizes=(32, 32), projection_dim=8)
+    cfg.ppo = PPOConfig(epochs=2, minibatches=2)
+    cfg.train.objects = TRAIN_OBJECTS
+    cfg.train.held_out = HELD_OUT
+    cfg.train.envs_per_object = 2
+    cfg.train.rotate_every = 1
+    cfg.train.iterations = iterations
+    cfg.train.checkpoint_every = 1
+    cfg.train.encoder = str(encoder[0])
+    cfg.train.out_dir = str(out_dir)
+    return cfg.validate()
+
+
+def _rows(path: Path) -> list[dict]:
+    with path.open(newline="") as fh:
+        return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(fh)]
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory, encoder_path):
+    out = tmp_path_factory.mktemp("full")
+    trainer = Trainer(tiny_config(out, encoder_path, 4), progress=False)
+    history = trainer.run()
+    return out, trainer, history
+
+
+def test_run_writes_its_outputs(full_run):
+    out, trainer, history = full_run
+    assert [int(m["iteration"]) for m in history] == [1, 2, 3, 4]
+    for m in history:
+        assert m["episodes"] == 4 and 0.0 <= m["success_rate"] <= 1.0 and m["nonfinite_skips"] == 0
+        assert 1e-5 <= m["lr"] <= 1e-2
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert list(rows[0]) == list(CSV_FIELDS) and [r["iteration"] for r in rows] == ["1", "2", "3", "4"]
+    assert (out / "success.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert any(p.name.startswith("events.out.tfevents") for p in (out / "tb").iterdir())
+    assert (out / "config.toml").read_text() == trainer.cfg.to_toml()
+    assert not [p for p in out.iterdir() if ".tmp" in p.name]  # atomic writes leave no temporaries
+
+
+def test_checkpoint_records_what_the_run_depends_on(full_run, encoder_path):
+    out, trainer, _ = full_run
+    ckpt = load_checkpoint(out / CHECKPOINT_FILE)
+    assert ckpt["iteration"] == 4
+    assert ckpt["lr"] == trainer.ppo.lr == ckpt["ppo"]["lr"]
+    assert ckpt["encoder"]["identity"] == trainer.encoder.identity
+    assert ckpt["demo"]["identity"] == trainer.demo.identity()
+    assert ckpt["split"] == {"train": list(TRAIN_OBJECTS), "held_out": list(HELD_OUT)}
+    assert RunConfig.from_dict(ckpt["config"]) == trainer.cfg
+    assert set(ckpt["rng"][0]) == {"torch", "numpy", "python", "action"}
+    for k, v in trainer.policy.state_dict().items():
+        assert torch.equal(ckpt["policy"][k], v)
+
+
+def test_resume_continues_exactly(full_run, tmp_path, encoder_path):
+    """4 iterations in one go == 2 iterations, a checkpoint, a fresh process state, and 2 more."""
+    out_full, trainer_full, history_full = full_run
+    first = Trainer(tiny_config(tmp_path, encoder_path, 2), progress=False)
+    first.run()
+    # scramble every global RNG: the resumed run must restore them, not inherit them
+    torch.manual_seed(12345)
+    np.random.seed(12345)
+    ckpt = load_checkpoint(tmp_path / CHECKPOINT_FILE)
+    cfg = RunConfig.from_dict(ckpt["config"])
+    cfg.train.iterations = 4
+    resumed = Trainer(cfg, resume=ckpt, progress=False)
+    assert resumed.iteration == 2 and resumed.ppo.lr == ckpt["lr"]
+    history = resumed.run()
+    assert [int(m["iteration"]) for m in history] == [3, 4]
+    for k, v in trainer_full.policy.state_dict().items():
+        assert torch.equal(resumed.policy.state_dict()[k], v), k
+    assert resumed.ppo.lr == trainer_full.ppo.lr
+    for a, b in zip(history, history_full[2:]):
+        assert {k: v for k, v in a.items() if k not in TIMING} == {k: v for k, v in b.items() if k not in TIMING}
+    assert _rows(tmp_path / "metrics.csv") == _rows(out_full / "metrics.csv")
+
+
+def test_resume_refuses_another_encoder(full_run):
+    out, _, _ = full_run
+    ckpt = load_checkpoint(out / CHECKPOINT_FILE)
+    ckpt["encoder"]["identity"] = "0" * 64  # as if the weights at the recorded path had been replaced
+    cfg = RunConfig.from_dict(ckpt["config"])
+    with pytest.raises(ValueError, match="not the one the checkpoint was trained with"):
+        Trainer(cfg, resume=ckpt, progress=False)
+
+
+def test_lr_override_on_resume(full_run):
+    out, _, _ = full_run
+    ckpt = load_checkpoint(out / CHECKPOINT_FILE)
+    t = Trainer(RunConfig.from_dict(ckpt["config"]), resume=ckpt, progress=False, lr_override=1e-5)
+    assert t.ppo.lr == 1e-5 and all(g["lr"] == 1e-5 for g in t.ppo.optimizer.param_groups)
+
+
+def test_cli_config_rules(full_run):
+    import argparse
+
+    from dexwarp_rs import train
+
+    parser = argparse.ArgumentParser()
+    train.register(parser.add_subparsers())
+    out, _, _ = full_run
+    ckpt = load_checkpoint(out / CHECKPOINT_FILE)
+    args = parser.parse_args(["train", "--resume", str(out / CHECKPOINT_FILE), "--iterations", "9"])
+    assert _cli_config(args, ckpt).train.iterations == 9
+    args = parser.parse_args(["train", "--resume", str(out / CHECKPOINT_FILE), "--envs-per-object", "3"])
+    with pytest.raises(ValueError, match="--envs-per-object cannot change a resumed run"):
+        _cli_config(args, ckpt)
+    args = parser.parse_args(["train", "--iterations", "0"])
+    with pytest.raises(ValueError, match="train.iterations must be a positive integer"):
+        _cli_config(args, None)
+
+
+def test_bad_checkpoint_files(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+    bad = tmp_path / "bad.pt"
+    torch.save({"format": "other"}, bad)
+    with pytest.raises(ValueError, match="not a dexwarp checkpoint"):
+        load_checkpoint(bad)
