@@ -27,6 +27,24 @@ HELD_OUT = ("cyl_can_12",)
 TIMING = {"sim_seconds", "learn_seconds", "episodes_per_second"}
 
 
+def write_test_demo(path: Path) -> Path:
+    """A demo file for plumbing tests: a scripted side grasp of the built-in bottle (episode 0), with o₀ from
+    the engine's warm-up. Not verified to lift (the shipped demo is `dexwarp pick-demo`'s job); training and
+    evaluation only need a well-formed demo here."""
+    from dexwarp_rs import demo as demo_mod
+    from dexwarp_rs import engine as engine_mod
+    from dexwarp_rs import objects, scripted, shapes
+
+    objs = objects.builtin(["bottle"])
+    eps = shapes.load_builtin_episodes("bottle")
+    seq = scripted.candidate(eps.reset_command[0], objs.surface_points[0], float(eps.obj_scale[0]), eps.obj_rotmat[0], scripted.DEFAULT_GRID[0])
+    engine, label = engine_mod.make_engine(None, {"profile": "physical"})
+    (oid,) = objs.register(engine)
+    obs = engine.observe({"object_id": np.array([oid]), "scale": eps.obj_scale[:1], "rotation": eps.obj_rotmat[:1], "reset_command": seq[None, 0], "mass": np.array([0.02]), "friction": np.array([20.0])})
+    d = demo_mod.Demo(actions=seq[1:], reset_command=seq[0], object_pos=obs["obj_pose0"][0, :3], lift_onset=scripted.LIFT_START, wrist_offset=scripted.WRIST_OFFSET.copy(), object="bottle", hand=label, profile="physical", source="test fixture")
+    return d.save(path)
+
+
 # ------------------------------------------------------------------------------------------------
 # Pure pieces
 # ------------------------------------------------------------------------------------------------
@@ -64,10 +82,14 @@ def test_training_data_split_and_errors():
     for name in d.objects.names:
         b = d.trajectory_count(name)
         assert b >= 1 and d.reset_command[name].shape == (b, 12) and d.rotation[name].shape == (b, 3, 3)
+    every = load_training_data("", "", (), held_out_count=4)  # the default split of `dexwarp train`
+    names = sorted(every.objects.names)
+    assert every.held_out == tuple(names[-4:]) and set(every.train) == set(names[:-4])
+    assert load_training_data("", "", TRAIN_OBJECTS, held_out_count=4).held_out == ()  # explicit list: as given
     with pytest.raises(ValueError, match=r"objects: no trajectory file .* \['no_such_object'\]"):
         load_training_data("", "", ("no_such_object",))
     with pytest.raises(ValueError, match="held_out_count"):
-        load_training_data("", "", TRAIN_OBJECTS, held_out_count=2)
+        load_training_data("", "", (), held_out_count=10**6)
     with pytest.raises(FileNotFoundError, match="trajectories folder does not exist"):
         load_training_data("", "/nonexistent/trajectories")
 
@@ -76,7 +98,12 @@ def test_training_data_split_and_errors():
 # A tiny real run
 # ------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def encoder_path(tmp_path_factory):
+def demo_path(tmp_path_factory):
+    return write_test_demo(tmp_path_factory.mktemp("demo") / "demo.json")
+
+
+@pytest.fixture(scope="module")
+def encoder_path(tmp_path_factory, demo_path):
     """A small encoder pretrained for a few epochs on two clouds (its quality is irrelevant here)."""
     from dexwarp_rs import objects
 
@@ -84,10 +111,10 @@ def encoder_path(tmp_path_factory):
     clouds = list(objects.builtin(list(TRAIN_OBJECTS)).surface_points)
     model, result = pretrain(clouds, cfg, PretrainConfig(epochs=2, batch_size=2), progress=False)
     out = tmp_path_factory.mktemp("encoder")
-    return save_encoder(out, model, {"epochs": result["epochs"]}), cfg
+    return save_encoder(out, model, {"epochs": result["epochs"]}), cfg, demo_path
 
 
-def tiny_config(out_dir: Path, encoder: tuple[Path, EncoderConfig], iterations: int) -> RunConfig:
+def tiny_config(out_dir: Path, encoder: tuple[Path, EncoderConfig, Path], iterations: int) -> RunConfig:
     cfg = RunConfig()
     cfg.encoder = encoder[1]
     cfg.policy = PolicyConfig(hidden_sizes=(32, 32), projection_dim=8)
@@ -99,6 +126,7 @@ def tiny_config(out_dir: Path, encoder: tuple[Path, EncoderConfig], iterations: 
     cfg.train.iterations = iterations
     cfg.train.checkpoint_every = 1
     cfg.train.encoder = str(encoder[0])
+    cfg.train.demo = str(encoder[2])
     cfg.train.out_dir = str(out_dir)
     return cfg.validate()
 

@@ -196,7 +196,9 @@ class TrainConfig:
     trajectories: str = ""
     objects: tuple[str, ...] = ()  # names to use ("" = every object with trajectories)
     held_out: tuple[str, ...] = ()  # objects never trained on (evaluated as held-out)
-    held_out_count: int = 0  # when `held_out` is empty: hold out this many (the last names, sorted)
+    # When `held_out` and `objects` are empty: hold out this many objects (the last names, sorted), so a run reports
+    # train vs held-out objects. With the 28 built-in shapes the default keeps 24 for training.
+    held_out_count: int = 4
     demo: str = ""  # "" = assets/demo/builtin_demo.json
     encoder: str = ""  # "" = assets/encoder/pointnet_encoder.pt
     hand: str = ""  # "" = official URDF if present, else the built-in hand (paths.resolve_hand)
@@ -204,9 +206,11 @@ class TrainConfig:
     # GraspM3 trajectories as the challenge evaluates them: raw (bc_env_infer does not canonicalise,
     # task-spec §6; the paper disabled it). True = rotated to x = 0 as the challenge's replay filter did.
     canonicalise: bool = False
-    # Scale of a run: every training object in parallel each iteration (§5).
-    iterations: int = 30
-    envs_per_object: int = 8
+    # Scale of a run: every training object in parallel each iteration (§5). The defaults are sized for
+    # `dexwarp train` on the built-in objects on a 2-core CPU: 24 objects × 2 envs = 48 episodes per
+    # iteration, 25 iterations, ≈ 1200 episodes in a few minutes.
+    iterations: int = 25
+    envs_per_object: int = 2
     # Trajectory rotation (§5): env e of an object uses trajectory index pool[(w·E + e) mod |pool|] in
     # rotation window w = iteration // rotate_every; the pool is the first `trajectory_pool` indices
     # (0 = all). The paper: indices 0–3 rotated every 500 iterations, then 0–19 every 100.

@@ -180,15 +180,14 @@ def verify(engine: Any, object_ids: dict[str, int], cands: list[Candidate], mass
 
 
 def pick(engine: Any, object_ids: dict[str, int], cands: list[Candidate], hand_label: str, profile: str,
-         mass: float, friction: float, progress: bool = True) -> tuple[Demo, list[dict[str, Any]]]:
+         mass: float, friction: float, progress: bool = True) -> tuple[Demo | None, list[dict[str, Any]]]:
     """Verify candidates and keep the best verified one (success ∧ held, lift onset found; then the largest
-    final lift). Raises RuntimeError when none verifies."""
+    final lift). The demo is None when no candidate verifies."""
     outcomes = verify(engine, object_ids, cands, mass, friction, progress)
     ok = [i for i, o in enumerate(outcomes) if o["success"] and o["held"] and o["lift_onset"] is not None
           and o["lift_onset"] >= 2]
     if not ok:
-        raise RuntimeError(f"none of the {len(cands)} candidates lifted and held its object; "
-                           "try other objects or trajectories")
+        return None, outcomes
     best = max(ok, key=lambda i: outcomes[i]["final_lift_m"])
     c, o = cands[best], outcomes[best]
     demo = Demo(actions=c.seq[1:], reset_command=c.seq[0], object_pos=np.array(o["settled_pos"]),
@@ -207,7 +206,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trajectories", help="GraspM3 trajectories folder (candidates = its trajectories)")
     p.add_argument("--meshdata", help="GraspM3 meshdata folder (with --trajectories)")
     p.add_argument("--objects", nargs="*", help="object names to draw candidates from (default: a bottle)")
-    p.add_argument("--max-candidates", type=int, default=64)
+    p.add_argument("--max-candidates", type=int, default=256)
     p.add_argument("--profile", default="physical", choices=("physical", "challenge"))
     p.add_argument("--out", default=None, help="demo file to write (default: assets/demo/builtin_demo.json "
                    "for the built-in objects, else ./demo.json)")
@@ -241,6 +240,8 @@ def _builtin_candidates(args: argparse.Namespace) -> tuple[list[Candidate], Any]
     for name in names:
         eps = shapes.load_builtin_episodes(name)
         for k in range(len(eps)):
+            if not scripted.is_upright(eps.obj_rotmat[k]):
+                continue
             seqs, grid = scripted.candidates(eps.reset_command[k], objs.surface_points[objs.index(name)],
                                              float(eps.obj_scale[k]), eps.obj_rotmat[k])
             for seq, prm in zip(seqs, grid):
@@ -258,16 +259,20 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit("--trajectories and --meshdata go together")
     cands, objs = _graspm3_candidates(args) if graspm3 else _builtin_candidates(args)
     ids = dict(zip(objs.names, objs.register(engine)))
-    cfg = engine_mod.task_config(engine)
+    cfg = engine.task_config()
     mass, friction = cfg["object"]["default_mass"], cfg["object"]["default_friction"]
     print(f"hand: {hand_label}; profile {args.profile}; {len(cands)} candidates on {', '.join(objs.names)}")
     demo, outcomes = pick(engine, ids, cands, hand_label, args.profile, mass, friction, not args.no_progress)
+    if args.json_path:
+        Path(args.json_path).write_text(json.dumps({"kept": demo.source if demo else None, "candidates": [
+            {"source": c.source, **o} for c, o in zip(cands, outcomes)]}, indent=1))
+    if demo is None:
+        best = max(outcomes, key=lambda o: o["max_lift_m"])
+        raise SystemExit(f"pick-demo: none of the {len(cands)} candidates lifted and held its object (best max "
+                         f"lift {best['max_lift_m']:.3f} m); try other objects, trajectories or --max-candidates")
     out = Path(args.out) if args.out else (builtin_demo_path() if not graspm3 else Path("demo.json"))
     demo.save(out)
     v = demo.verification
     print(f"kept: {demo.source}\n  verified {v['verified']}/{v['candidates']} candidates; lift onset t_l = "
           f"{demo.lift_onset}; final lift {v['final_lift_m']:.3f} m\n  wrote {out}")
-    if args.json_path:
-        Path(args.json_path).write_text(json.dumps({"demo": str(out), "kept": demo.source, "candidates": [
-            {"source": c.source, **o} for c, o in zip(cands, outcomes)]}, indent=1))
     return 0

@@ -10,6 +10,9 @@ Encoder: a shared per-point MLP (3 → 64 → 128 → 256, ReLU between layers) 
 as PointNet (Qi et al. 2017) without the input/feature transform nets. Decoder: an MLP from the latent
 to N × 3 points. Loss: the symmetric Chamfer distance with squared Euclidean point distances.
 
+At use, the cloud is ``objects.point_cloud`` (the same fixed indices every call) scaled by the episode's
+``obj_scale``: the network sees the object's size as well as its shape.
+
 Files: ``pointnet_encoder.pt`` (format tag, architecture, encoder weights) and ``pointnet_encoder.json``
 (identity, data, epochs, final loss, seed). The identity is a SHA-256 over the architecture and the
 weights; checkpoints record it so a policy is never run with an encoder it was not trained with.

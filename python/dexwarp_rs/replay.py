@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     engine, hand_label = engine_mod.make_engine(args.hand, {"profile": args.profile, **overrides})
     objs = objects.from_graspm3(args.meshdata, names)
     ids = dict(zip(objs.names, objs.register(engine)))
-    cfg = engine_mod.task_config(engine)
+    cfg = engine.task_config()
     rs = build(traj_dir, names, ids, args.profile, cfg["object"]["default_mass"], cfg["object"]["default_friction"],
                args.max_per_object)
     traces = data.load_success_traces(args.traces) if args.traces else {}

@@ -51,8 +51,13 @@ class GraspParams:
 
 DEFAULT_GRID = tuple(
     GraspParams(g, a, t, c)
-    for g, a, t, c in itertools.product((0.0, 0.01), (0.55, 0.75), (1, -1), (0.8, 1.0))
+    for g, a, t, c in itertools.product((0.0, 0.01), (0.6, 0.9, 1.15), (1, -1), (0.7, 1.0))
 )
+
+
+def is_upright(rotation: np.ndarray) -> bool:
+    """The side grasp needs the object's mesh z axis vertical (upright or upside down, task-spec §5.3)."""
+    return bool(abs(np.asarray(rotation)[2, 2]) > 0.99)
 
 
 def grasp_rotation(approach_xy: np.ndarray, thumb: int) -> np.ndarray:

@@ -169,8 +169,8 @@ def load_training_data(
 ) -> TrainingData:
     """Objects with both meshdata and a trajectory (or episode) file; empty paths = the built-in objects.
 
-    `names` empty = every object with a trajectory file; `held_out` (or the last `held_out_count` names,
-    sorted) are loaded but not trained on.
+    `names` empty = every object with a trajectory file. `held_out` objects are loaded but not trained on;
+    without an explicit `held_out` or `names`, the last `held_out_count` names (sorted) are held out.
     """
     from . import objects
 
@@ -192,7 +192,7 @@ def load_training_data(
         raise ValueError(f"train.held_out: no trajectory file in {traj_dir} for {unknown}")
     if held_out:
         held = tuple(held_out)
-    elif held_out_count:
+    elif held_out_count and not names:  # an explicit object list is used as given
         if held_out_count >= len(chosen):
             raise ValueError(f"train.held_out_count: {held_out_count} would leave no training object of {len(chosen)}")
         held = tuple(sorted(chosen)[-held_out_count:])
@@ -574,8 +574,8 @@ class _MetricsLog:
 
         it = [int(r["iteration"]) for r in self.rows]
         fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
-        for key, label in (("success_rate", "success"), ("held_rate", "held"), ("reward_mean", "reward")):
-            ax.plot(it, [float(r[key]) for r in self.rows], label=label)
+        for key, label, style in (("success_rate", "success", "-"), ("held_rate", "held", "-"), ("reward_mean", "reward", "--")):
+            ax.plot(it, [float(r[key]) for r in self.rows], style, label=label)
         ax.set_xlabel("iteration")
         ax.set_ylabel("rate (sampled actions)")
         ax.set_ylim(-0.02, 1.02)
@@ -631,8 +631,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int, help="total iterations (train.iterations); with --resume, extends the run")
     p.add_argument("--envs-per-object", type=int, help="train.envs_per_object")
     p.add_argument("--meshdata", metavar="DIR", help="GraspM3-layout meshdata folder (train.meshdata)")
-    p.add_argument("--trajectories", metavar="DIR", help="trajectory folder, <object>.npy (train.trajectories)")
+    p.add_argument("--trajectories", metavar="DIR", help="trajectories: GraspM3 <object>.npy or built-in <object>.npz (train.trajectories)")
     p.add_argument("--objects", nargs="+", metavar="NAME", help="training objects (train.objects)")
+    p.add_argument("--held-out", nargs="+", metavar="NAME", help="objects kept out of training (train.held_out)")
     p.add_argument("--demo", metavar="JSON", help="demo file (train.demo)")
     p.add_argument("--encoder", metavar="PT", help="encoder weights (train.encoder)")
     p.add_argument("--hand", metavar="URDF", help="hand URDF (train.hand)")
@@ -649,7 +650,7 @@ def _cli_config(args: argparse.Namespace, resume: dict | None) -> RunConfig:
             raise ConfigError("--config and --resume: a resumed run keeps its checkpoint's config")
         cfg = RunConfig.from_dict(resume["config"], source=f"checkpoint {args.resume}")
         # --encoder stays allowed: weights that moved are accepted when their identity matches.
-        fixed = {"meshdata": args.meshdata, "trajectories": args.trajectories, "objects": args.objects, "demo": args.demo, "envs_per_object": args.envs_per_object, "seed": args.seed}
+        fixed = {"meshdata": args.meshdata, "trajectories": args.trajectories, "objects": args.objects, "held_out": args.held_out, "demo": args.demo, "envs_per_object": args.envs_per_object, "seed": args.seed}
         given = [k for k, v in fixed.items() if v is not None]
         if given:
             raise ConfigError(f"--resume: {', '.join('--' + g.replace('_', '-') for g in given)} cannot change a resumed run")
@@ -662,6 +663,7 @@ def _cli_config(args: argparse.Namespace, resume: dict | None) -> RunConfig:
         "meshdata": args.meshdata,
         "trajectories": args.trajectories,
         "objects": tuple(args.objects) if args.objects else None,
+        "held_out": tuple(args.held_out) if args.held_out else None,
         "demo": args.demo,
         "encoder": args.encoder,
         "hand": args.hand,
@@ -678,6 +680,15 @@ def _run_train(args: argparse.Namespace) -> int:
     started_dist = _init_distributed(cfg.train.device)
     try:
         trainer = Trainer(cfg, resume=resume, progress=not args.quiet, lr_override=args.lr)
+        if trainer.rank == 0:
+            tc = cfg.train
+            print(
+                f"dexwarp train: {len(trainer.data.train)} objects × {tc.envs_per_object} envs = "
+                f"{len(trainer.data.train) * tc.envs_per_object} episodes per iteration on {trainer.world_size} rank(s), "
+                f"{tc.iterations} iterations (from {trainer.iteration}); held out: {', '.join(trainer.data.held_out) or 'none'}\n"
+                f"  hand: {trainer.hand_label}; profile {trainer.profile}; demo: {trainer.demo_path}; "
+                f"encoder {trainer.encoder.identity[:12]} ({trainer.encoder.source}); lr {trainer.ppo.lr:.2e}; out: {tc.out_dir}"
+            )
         start = time.perf_counter()
         history = trainer.run()
         if trainer.rank == 0:

@@ -340,8 +340,10 @@ impl Engine {
         let mut scene = Scene::new(tpl, &tpl.joint_targets(&e.reset_command));
         let step = |scene: &mut Scene, n: usize, out: &mut EpisodeResult| -> std::result::Result<(), String> {
             for _ in 0..n {
-                scene.step().map_err(|d| format!("{} (physics step {})", d.0, out.steps + 1))?;
+                // A step that diverged was still simulated: it counts.
+                let stepped = scene.step();
                 out.steps += 1;
+                stepped.map_err(|d| format!("{} (physics step {})", d.0, out.steps))?;
             }
             Ok(())
         };

@@ -479,10 +479,15 @@ impl<'t> Scene<'t> {
         let v = self.mb().generalized_velocity();
         for (j, &dof) in self.dofs.iter().enumerate() {
             let s = v[dof].abs() as f64;
-            if !(s <= d.max_joint_speed) {
+            let joint = &self.template.hand.joints[j];
+            let (limit, field, unit) = match joint.kind {
+                JointKind::Prismatic => (d.max_prismatic_speed, "max_prismatic_speed", "m/s"),
+                JointKind::Revolute => (d.max_revolute_speed, "max_revolute_speed", "rad/s"),
+            };
+            if !(s <= limit) {
                 return Err(Divergence(format!(
-                    "hand joint '{}' speed {s:.3e} exceeds divergence.max_joint_speed {}",
-                    self.template.hand.joints[j].name, d.max_joint_speed
+                    "hand joint '{}' speed {s:.3e} {unit} exceeds divergence.{field} {limit}",
+                    joint.name
                 )));
             }
         }

@@ -249,14 +249,14 @@ pub struct ContactConfig {
 impl Default for ContactConfig {
     fn default() -> Self {
         ContactConfig {
-            natural_frequency: 240.0,
+            natural_frequency: 120.0,
             damping_ratio: 1.0,
-            static_natural_frequency: 240.0,
+            static_natural_frequency: 120.0,
             static_damping_ratio: 1.0,
             friction_combine: FrictionCombine::Max,
             recycling: false,
             prediction_distance: 0.002,
-            max_corrective_velocity: 3.0,
+            max_corrective_velocity: 0.3,
         }
     }
 }
@@ -279,12 +279,15 @@ pub struct SolverConfig {
 
 impl Default for SolverConfig {
     fn default() -> Self {
-        SolverConfig { substeps: 4, pgs_iterations: 1, stabilization_iterations: 1, object_additional_iterations: 0 }
+        SolverConfig { substeps: 4, pgs_iterations: 16, stabilization_iterations: 1, object_additional_iterations: 0 }
     }
 }
 
 /// When an episode counts as diverged (ours). Far above anything a grasp does: Isaac's fingers peak at
-/// 10–29 rad/s (§3.3) and the wrist lifts at 0.17 m/s (§7.2).
+/// 10–29 rad/s (§3.3) and the wrist lifts at 0.17 m/s (§7.2). Rapier caps body speeds at 400 m/s
+/// (`normalized_max_linear_velocity`), so linear thresholds must stay below that to ever fire; fingers
+/// chattering against an object under the 500 N·m drives briefly reach ~300 rad/s without anything
+/// going wrong, so the revolute threshold sits well above that.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DivergenceConfig {
@@ -292,13 +295,15 @@ pub struct DivergenceConfig {
     pub max_object_speed: f64,
     /// Largest object angular speed, rad/s.
     pub max_object_angular_speed: f64,
-    /// Largest hand joint speed (m/s for prismatic, rad/s for revolute joints).
-    pub max_joint_speed: f64,
+    /// Largest speed of a prismatic (wrist) joint, m/s.
+    pub max_prismatic_speed: f64,
+    /// Largest speed of a revolute joint, rad/s.
+    pub max_revolute_speed: f64,
 }
 
 impl Default for DivergenceConfig {
     fn default() -> Self {
-        DivergenceConfig { max_object_speed: 50.0, max_object_angular_speed: 2000.0, max_joint_speed: 2000.0 }
+        DivergenceConfig { max_object_speed: 50.0, max_object_angular_speed: 2000.0, max_prismatic_speed: 50.0, max_revolute_speed: 2000.0 }
     }
 }
 
@@ -541,7 +546,8 @@ impl TaskConfig {
         let d = &self.divergence;
         positive("config.divergence.max_object_speed", d.max_object_speed)?;
         positive("config.divergence.max_object_angular_speed", d.max_object_angular_speed)?;
-        positive("config.divergence.max_joint_speed", d.max_joint_speed)?;
+        positive("config.divergence.max_prismatic_speed", d.max_prismatic_speed)?;
+        positive("config.divergence.max_revolute_speed", d.max_revolute_speed)?;
         let e = &self.early_stop;
         non_negative("config.early_stop.grasped_lift", e.grasped_lift)?;
         non_negative("config.early_stop.rest_speed", e.rest_speed)?;

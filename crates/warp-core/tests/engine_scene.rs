@@ -1,0 +1,188 @@
+//! The static scene and the hand in free space: settling on the table, spawn height, hand–table
+//! filtering, joint tracking, coupled joints, and agreement of the simulated multibody with the hand
+//! model's own forward kinematics.
+
+mod engine_common;
+
+use engine_common::*;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use warp_core::hand::{JointCommand, NUM_JOINTS};
+use warp_core::rollout::{RolloutOptions, Status};
+use warp_core::scene::{ObjectParams, Scene};
+
+fn record_one(e: &warp_core::rollout::Engine, ep: warp_core::rollout::Episode) -> warp_core::rollout::EpisodeResult {
+    let mut r = e.rollout(&[ep], &RolloutOptions { record: vec![true], num_threads: Some(1), ..Default::default() }).unwrap();
+    let r = r.pop().unwrap();
+    assert_eq!(r.status, Status::Ok, "{}", r.status_reason);
+    r
+}
+
+#[test]
+fn a_box_settles_on_the_table_top() {
+    let mut e = engine("{}");
+    let h = [0.03, 0.02, 0.015];
+    let id = register_box(&mut e, "box", h);
+    // Upright, and turned so its y half extent is vertical (rotation about x by 90°).
+    let turned = *Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2).matrix();
+    for (rotation, half_height) in [(Matrix3::identity(), h[2]), (turned, h[1])] {
+        let mut ep = episode(id, parked_command(), vec![]);
+        ep.rotation = rotation;
+        let r = e.observe(&[ep], Some(1)).unwrap().pop().unwrap();
+        assert_eq!(r.status, Status::Ok, "{}", r.status_reason);
+        let top = e.config().scene.table_top();
+        // It spawned 5 mm up (task-spec §5.3) and fell: it rests on the top within 0.5 mm, centred, level.
+        assert!((r.settled_pos[2] - (top + half_height)).abs() < 5e-4, "settled at {:?}", r.settled_pos);
+        assert!(r.settled_pos[0].abs() < 1e-3 && r.settled_pos[1].abs() < 1e-3, "{:?}", r.settled_pos);
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.obj_pose0[6], r.obj_pose0[3], r.obj_pose0[4], r.obj_pose0[5]));
+        let expect = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rotation));
+        assert!(q.angle_to(&expect) < 1e-3, "tilted by {} rad", q.angle_to(&expect));
+    }
+}
+
+#[test]
+fn the_object_spawns_clearance_above_the_table() {
+    let mut e = engine("{}");
+    let id = register_box(&mut e, "box", [0.03, 0.03, 0.02]);
+    let shape = e.objects().get(id, "object_id").unwrap().clone();
+    let tpl = e.template();
+    let mut s = Scene::new(tpl, &tpl.joint_targets(&parked_command()));
+    let r = *Rotation3::from_euler_angles(0.3, 0.2, 0.1).matrix();
+    let pose = s.place_object(&shape, &r, &ObjectParams { scale: 1.5, mass: 0.02, friction: 20.0 });
+    // Independent min z: the lowest rotated, scaled corner.
+    let min_z = box_corners([0.0; 3], [0.03, 0.03, 0.02]).iter().map(|p| (r * p.coords).z * 1.5).fold(f64::INFINITY, f64::min);
+    let expect = 0.6 - min_z + 0.005;
+    assert!((pose.translation.z - expect).abs() < 1e-12);
+    assert!((s.object_pose().translation.z - expect).abs() < 1e-6);
+    assert_eq!((pose.translation.x, pose.translation.y), (0.0, 0.0));
+}
+
+/// A free-space plan in the GraspM3 style: the wrist approaches at 6 mm and 0.02 rad per control step
+/// (task-spec §7.2: 6.3 mm/frame), the fingers close by up to 0.04 rad per step, far from the object.
+fn free_space_plan() -> ([f64; 12], Vec<[f64; 12]>) {
+    let start = parked_command();
+    let mut plan = Vec::new();
+    for k in 1..=40 {
+        let mut c = start;
+        let t = k as f64;
+        c[0] += 0.004 * t;
+        c[1] += 0.002 * t;
+        c[2] += 0.004 * t;
+        c[3] += 0.01 * t;
+        c[4] -= 0.015 * t;
+        c[5] += 0.02 * t;
+        c[6] = (0.03 * t).min(1.2);
+        c[7] = 0.29 + (0.005 * t).min(0.2);
+        for f in 8..12 {
+            c[f] = (0.04 * t).min(1.4);
+        }
+        plan.push(c);
+    }
+    (start, plan)
+}
+
+#[test]
+fn the_hand_tracks_wrist_and_finger_targets_in_free_space() {
+    let mut e = engine("{}");
+    let id = register_box(&mut e, "box", [0.02, 0.02, 0.02]);
+    let (reset, plan) = free_space_plan();
+    let r = record_one(&e, episode(id, reset, plan.clone()));
+    let t = r.trace.unwrap();
+    assert_eq!(t.joint_pos.len(), plan.len() + 1);
+    let hand = e.hand();
+    let (mut lin, mut ang, mut finger, mut n) = (0.0, 0.0, 0.0, 0.0);
+    for (k, q) in t.joint_pos.iter().enumerate() {
+        let target = e.template().joint_targets(if k == 0 { &reset } else { &plan[k - 1] });
+        for j in 0..NUM_JOINTS {
+            let err = (q[j] - target[j]).abs();
+            match j {
+                0..=2 => lin += err,
+                3..=5 => ang += err,
+                _ => finger += err,
+            }
+        }
+        n += 1.0;
+    }
+    let (lin, ang, finger) = (lin / (3.0 * n), ang / (3.0 * n), finger / (11.0 * n));
+    println!("mean |q − q*| at control steps: wrist {:.2e} m, {:.2e} rad; fingers {:.2e} rad", lin, ang, finger);
+    // Isaac achieved 0.1 mm / 0.002 rad on the wrist and 0.002–0.007 rad on free fingers (task-spec §3.3).
+    assert!(lin < 1e-4, "wrist position error {lin:.2e} m");
+    assert!(ang < 2e-3, "wrist angle error {ang:.2e} rad");
+    assert!(finger < 2e-3, "finger error {finger:.2e} rad");
+    // Coupled joints follow ratio × their driver's target (task-spec §3.3), independently driven.
+    let last = t.joint_pos.last().unwrap();
+    let cmd = plan.last().unwrap();
+    for (j, joint) in hand.joints.iter().enumerate() {
+        if let JointCommand::Coupled { joint: driver, ratio } = joint.command {
+            let JointCommand::Action(slot) = hand.joints[driver].command else { unreachable!() };
+            let expect = (ratio * cmd[slot]).clamp(joint.lower, joint.upper);
+            assert!((last[j] - expect).abs() < 2e-3, "{}: {} vs {ratio} × {} = {expect}", joint.name, last[j], cmd[slot]);
+        }
+    }
+}
+
+#[test]
+fn simulated_link_poses_match_the_hand_models_kinematics() {
+    let mut e = engine("{}");
+    let id = register_box(&mut e, "box", [0.02, 0.02, 0.02]);
+    let shape = e.objects().get(id, "object_id").unwrap().clone();
+    let (reset, plan) = free_space_plan();
+    let tpl = e.template();
+    let mut s = Scene::new(tpl, &tpl.joint_targets(&reset));
+    s.place_object(&shape, &Matrix3::identity(), &ObjectParams { scale: 1.0, mass: 0.02, friction: 20.0 });
+    for c in &plan[..20] {
+        s.set_targets(&tpl.joint_targets(c));
+        for _ in 0..6 {
+            s.step().unwrap();
+        }
+    }
+    let q = s.joint_positions();
+    let root = Isometry3::from_parts(Translation3::from(Vector3::from(e.config().scene.hand_root)), UnitQuaternion::identity());
+    let fk = e.hand().link_poses(&q, root);
+    for (l, pose) in fk.iter().enumerate() {
+        let sim = s.link_pose(l);
+        let dp = (sim.translation.vector - pose.translation.vector).norm();
+        let da = sim.rotation.angle_to(&pose.rotation);
+        assert!(dp < 2e-5 && da < 1e-4, "link {} ({}): {dp:.2e} m, {da:.2e} rad", l, e.hand().links[l].name);
+    }
+    // The palm pose reported to the policy is the base link's (hand base origin = command + (0, 0, 0.6025)).
+    let palm = s.palm_pose();
+    let expect = Vector3::new(q[0], q[1], q[2]) + Vector3::new(0.0, 0.0, 0.6);
+    assert!((palm.translation.vector - expect).norm() < 2e-5);
+}
+
+#[test]
+fn the_hand_passes_through_the_table() {
+    // The challenge filters hand–table contacts (task-spec §3.1): a wrist driven 10 cm into the table,
+    // away from the object, tracks exactly as in free space, and rapier reports no hand–table contact.
+    let mut e = engine("{}");
+    let id = register_box(&mut e, "box", [0.02, 0.02, 0.02]);
+    let shape = e.objects().get(id, "object_id").unwrap().clone();
+    let tpl = e.template();
+    let mut start = parked_command();
+    start[0] = 0.3;
+    start[2] = 0.05;
+    let mut s = Scene::new(tpl, &tpl.joint_targets(&start));
+    s.place_object(&shape, &Matrix3::identity(), &ObjectParams { scale: 1.0, mass: 0.02, friction: 20.0 });
+    let mut worst: f64 = 0.0;
+    for k in 1..=30 {
+        let mut c = start;
+        c[2] = 0.05 - 0.005 * k as f64; // down to −0.10: the whole hand is inside the table
+        let target = tpl.joint_targets(&c);
+        s.set_targets(&target);
+        for _ in 0..6 {
+            s.step().unwrap();
+        }
+        worst = worst.max((s.joint_positions()[2] - target[2]).abs());
+        let w = s.world();
+        for &h in s.hand_colliders() {
+            for pair in w.narrow_phase.contact_pairs_with(h) {
+                let other = if pair.collider1 == h { pair.collider2 } else { pair.collider1 };
+                assert!(!s.hand_colliders().contains(&other), "hand–hand contact pair");
+                let (_, obj) = s.object_handles().unwrap();
+                assert!(obj.contains(&other), "hand collider paired with a non-object collider");
+            }
+        }
+    }
+    assert!(s.palm_pose().translation.z < 0.6, "the palm went below the table top");
+    assert!(worst < 1e-4, "wrist z error {worst:.2e} m while inside the table");
+}
