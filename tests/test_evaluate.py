@@ -101,7 +101,7 @@ def _setup(ckpt, zero_actor=False):
         with torch.no_grad():
             head.weight.zero_()
             head.bias.zero_()
-    engine, _ = engine_mod.make_engine(None, {"profile": ckpt["profile"]})
+    engine, _ = engine_mod.make_engine(ckpt["hand_path"], {"profile": ckpt["profile"]})
     ids = dict(zip(data.objects.names, data.objects.register(engine)))
     split = {n: "train" for n in ckpt["split"]["train"]} | {n: "held_out" for n in ckpt["split"]["held_out"]}
     return policy, EmbeddingCache(encoder, data), demo_from_record(ckpt["demo"]), data, engine, ids, split

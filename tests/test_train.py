@@ -168,6 +168,8 @@ def test_checkpoint_records_what_the_run_depends_on(full_run, encoder_path):
     assert ckpt["split"] == {"train": list(TRAIN_OBJECTS), "held_out": list(HELD_OUT)}
     assert RunConfig.from_dict(ckpt["config"]) == trainer.cfg
     assert set(ckpt["rng"][0]) == {"torch", "numpy", "python", "action"}
+    # the hand is the one the demo was verified with (the fixture demo records make_engine's label)
+    assert ckpt["hand_path"] in trainer.demo.hand and Path(ckpt["hand_path"]).is_file()
     for k, v in trainer.policy.state_dict().items():
         assert torch.equal(ckpt["policy"][k], v)
 
@@ -237,3 +239,28 @@ def test_bad_checkpoint_files(tmp_path):
     torch.save({"format": "other"}, bad)
     with pytest.raises(ValueError, match="not a dexwarp checkpoint"):
         load_checkpoint(bad)
+
+
+def test_cli_train_then_resume(tmp_path, encoder_path, capsys):
+    """`dexwarp train --config` and `dexwarp train --resume` through the command-line entry point."""
+    import argparse
+
+    from dexwarp_rs import train
+
+    cfg = tiny_config(tmp_path / "run", encoder_path, 1)
+    cfg.train.checkpoint_every = 10
+    (tmp_path / "run.toml").write_text(cfg.to_toml())
+    parser = argparse.ArgumentParser()
+    train.register(parser.add_subparsers())
+    args = parser.parse_args(["train", "--config", str(tmp_path / "run.toml"), "--quiet"])
+    assert args.func(args) == 0
+    assert "2 objects × 2 envs = 4 episodes per iteration" in capsys.readouterr().out
+    ckpt = tmp_path / "run" / CHECKPOINT_FILE
+    assert load_checkpoint(ckpt)["iteration"] == 1
+    args = parser.parse_args(["train", "--resume", str(ckpt), "--iterations", "2", "--lr", "2e-5", "--quiet"])
+    assert args.func(args) == 0
+    resumed = load_checkpoint(ckpt)
+    assert resumed["iteration"] == 2
+    rows = list(csv.DictReader((tmp_path / "run" / "metrics.csv").open()))
+    assert [r["iteration"] for r in rows] == ["1", "2"]
+    assert float(rows[1]["lr"]) <= 2e-5 * 1.5**2 + 1e-12  # started from the override, at most 2 controller steps up

@@ -201,7 +201,9 @@ class TrainConfig:
     held_out_count: int = 4
     demo: str = ""  # "" = assets/demo/builtin_demo.json
     encoder: str = ""  # "" = assets/encoder/pointnet_encoder.pt
-    hand: str = ""  # "" = official URDF if present, else the built-in hand (paths.resolve_hand)
+    # "" = the hand the demo was verified with (method.md §1), else paths.resolve_hand's default
+    # (official URDF if present, else the built-in hand).
+    hand: str = ""
     profile: str = ""  # engine physics profile ("physical" / "challenge"); "" = the demo's
     # GraspM3 trajectories as the challenge evaluates them: raw (bc_env_infer does not canonicalise,
     # task-spec §6; the paper disabled it). True = rotated to x = 0 as the challenge's replay filter did.

@@ -20,6 +20,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from . import _native
+
 # --- constants of the data (task-spec §7.1) -------------------------------------------------------------------
 GRASPM3_FRAMES = 70  # T: frames per trajectory (frame 0 = reset pose, frames 1..69 replayed), task-spec §7.1
 COMMAND_DIM = 12  # [x, y, z, roll, pitch, yaw, 6 finger targets], task-spec §7.1
@@ -34,23 +36,9 @@ REPLAY_LABEL_VALUES = ("success", "failure", "unknown")
 PathLike = str | os.PathLike[str]
 
 
-# --- Euler angles (intrinsic XYZ), numpy -----------------------------------------------------------------------
-def euler_xyz_to_matrix(angles: np.ndarray) -> np.ndarray:
-    """R = Rx(a)·Ry(b)·Rz(c) for angles (..., 3) → (..., 3, 3)."""
-    angles = np.asarray(angles, dtype=np.float64)
-    a, b, c = angles[..., 0], angles[..., 1], angles[..., 2]
-    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
-    out = np.empty(angles.shape[:-1] + (3, 3))
-    out[..., 0, 0] = cb * cc
-    out[..., 0, 1] = -cb * sc
-    out[..., 0, 2] = sb
-    out[..., 1, 0] = ca * sc + sa * sb * cc
-    out[..., 1, 1] = ca * cc - sa * sb * sc
-    out[..., 1, 2] = -sa * cb
-    out[..., 2, 0] = sa * sc - ca * sb * cc
-    out[..., 2, 1] = sa * cc + ca * sb * sc
-    out[..., 2, 2] = ca * cb
-    return out
+# --- Euler angles (intrinsic XYZ) -------------------------------------------------------------------------------
+# R = Rx(a)·Ry(b)·Rz(c) for angles (..., 3) → (..., 3, 3): the Rust kernel (crates/warp-core/src/euler.rs).
+euler_xyz_to_matrix = _native.euler_xyz_to_matrix
 
 
 def matrix_to_euler_xyz(rotation: np.ndarray) -> np.ndarray:
@@ -68,34 +56,16 @@ def continuous_euler_xyz(angles: np.ndarray) -> np.ndarray:
     """Make Euler sequences (B, T, 3) continuous in time without changing the rotations.
 
     Frame 0 is kept; every later frame takes, of all triples describing its rotation — 2π shifts of each angle
-    and the second family (a + π, π − b, c + π) — the one nearest (Euclidean) to the previous frame's. This does
-    what ``np.unwrap`` does for 2π wraps and also undoes the family switch that the principal form makes when a
-    trajectory's pitch crosses ±π/2, which ``np.unwrap`` cannot (method.md §2, "Euler continuity")."""
+    and the second family (a + π, π − b, c + π) — the one nearest to the previous frame's (the kernel
+    ``nearest_euler_xyz``). This does what ``np.unwrap`` does for 2π wraps and also undoes the family switch that
+    the principal form makes when a trajectory's pitch crosses ±π/2, which ``np.unwrap`` cannot (method.md §2)."""
     angles = np.asarray(angles, dtype=np.float64)
     if angles.ndim != 3 or angles.shape[-1] != 3:
         raise ValueError(f"angles: expected shape (B, T, 3), got {angles.shape}")
     out = angles.copy()
-    two_pi = 2.0 * math.pi
     for t in range(1, angles.shape[1]):
-        prev = out[:, t - 1]
-        best = None
-        best_dist = None
-        for cand in (angles[:, t], _other_family(angles[:, t])):
-            shifted = cand + two_pi * np.round((prev - cand) / two_pi)
-            dist = np.sum((shifted - prev) ** 2, axis=-1)
-            if best is None:
-                best, best_dist = shifted, dist
-            else:
-                take = dist < best_dist
-                best = np.where(take[:, None], shifted, best)
-                best_dist = np.where(take, dist, best_dist)
-        out[:, t] = best
+        out[:, t] = _native.nearest_euler_xyz(angles[:, t], out[:, t - 1])
     return out
-
-
-def _other_family(angles: np.ndarray) -> np.ndarray:
-    """(a, b, c) ↦ (a + π, π − b, c + π): the other intrinsic-XYZ triple of the same rotation."""
-    return np.stack([angles[..., 0] + math.pi, math.pi - angles[..., 1], angles[..., 2] + math.pi], axis=-1)
 
 
 def rotation_z(angle: np.ndarray) -> np.ndarray:

@@ -194,7 +194,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-trajectories", type=int, help="trajectory indices per object (evaluate.max_trajectories; 0 = all)")
     p.add_argument("--seed", type=int, help="hard-track draws (evaluate.seed)")
     p.add_argument("--encoder", metavar="PT", help="encoder weights, if moved since training (identity is checked)")
-    p.add_argument("--hand", metavar="URDF", help="hand URDF (default: as in training)")
+    p.add_argument("--hand", metavar="URDF", help="hand URDF (default: the one the checkpoint was trained with)")
     p.add_argument("--no-baseline", action="store_true", help="skip the no-warp baseline")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_run_eval)
@@ -218,7 +218,8 @@ def _run_eval(args: argparse.Namespace) -> int:
     data = load_training_data(args.meshdata or "", args.trajectories or "", tuple(args.objects or ()), canonicalise=cfg.train.canonicalise)
     policy = WarpPolicy(cfg.policy, encoder.latent_dim)
     policy.load_state_dict(ckpt["policy"])
-    engine, _hand = engine_mod.make_engine(args.hand or cfg.train.hand or None, {"profile": ckpt.get("profile") or "physical"})
+    # The hand the policy was trained with (recorded in the checkpoint) unless --hand says otherwise.
+    engine, hand_label = engine_mod.make_engine(args.hand or ckpt.get("hand_path") or None, {"profile": ckpt.get("profile") or "physical"})
     object_ids = dict(zip(data.objects.names, data.objects.register(engine)))
     split = {n: "train" for n in ckpt["split"]["train"]} | {n: "held_out" for n in ckpt["split"]["held_out"]}
     tracks = TRACKS if args.track == "both" else (args.track,)
@@ -229,6 +230,7 @@ def _run_eval(args: argparse.Namespace) -> int:
         data={"meshdata": data.meshdata, "trajectories": data.trajectories},
         encoder=ckpt["encoder"]["identity"],
         demo=ckpt["demo"]["identity"],
+        hand=hand_label,
         evaluate=dataclasses.asdict(ecfg),
     )
     out_dir = Path(args.out) if args.out else Path(args.checkpoint).resolve().parent / "eval"

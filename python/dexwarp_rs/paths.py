@@ -122,7 +122,11 @@ def resolve_hand(path: str | os.PathLike[str] | None = None) -> tuple[Path, str]
         user = Path(path).expanduser()
         if not user.is_file():
             raise FileNotFoundError(f"hand URDF {str(user)!r} does not exist")
-        return user.resolve(), f"user URDF ({user.resolve()})"
+        user = user.resolve()
+        for known, label in ((official_hand_urdf(), "official URDF"), (_builtin_or_none(), "built-in hand")):
+            if known is not None and known.resolve() == user:
+                return user, f"{label} ({user})"
+        return user, f"user URDF ({user})"
     official = official_hand_urdf()
     if official is not None:
         return official, f"official URDF ({official})"
@@ -136,6 +140,14 @@ def resolve_hand(path: str | os.PathLike[str] | None = None) -> tuple[Path, str]
             return builtin, f"built-in hand ({builtin})"
         looked.append(str(builtin))
     raise FileNotFoundError("no hand URDF found; looked for " + ", ".join(looked) + "; pass one explicitly")
+
+
+def _builtin_or_none() -> Path | None:
+    try:
+        path = builtin_hand_urdf()
+    except FileNotFoundError:
+        return None
+    return path if path.is_file() else None
 
 
 def cache_dir() -> Path:

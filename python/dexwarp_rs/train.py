@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import json
 import logging
 import math
 import os
@@ -285,6 +284,19 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict:
     return ckpt
 
 
+def _label_path(label: str) -> str:
+    """The file in a hand label of paths.resolve_hand ("official URDF (/path/x.urdf)") or the label itself."""
+    if label.endswith(")") and "(" in label:
+        return label[label.rindex("(") + 1 : -1]
+    return label
+
+
+def _demo_hand(demo: Any) -> str | None:
+    """The URDF a demo was verified with, when its label names a file that still exists."""
+    path = _label_path(getattr(demo, "hand", "") or "")
+    return path if path and Path(path).is_file() else None
+
+
 def _numpy_state_to_plain(state: dict) -> dict:
     """numpy's legacy MT19937 state with its key array as a list (checkpoints load with weights_only)."""
     inner = dict(state["state"], key=[int(k) for k in state["state"]["key"]])
@@ -389,13 +401,24 @@ class Trainer:
         return enc
 
     def _make_engine(self, factory: Callable[..., Any] | None) -> Any:
-        """The engine with every object of the run registered; profile = train.profile or the demo's."""
+        """The engine with every object of the run registered.
+
+        Hand: train.hand, else the hand the demo was verified with (method.md §1: the demo must lift its
+        object in this engine), else paths.resolve_hand's default. Profile: train.profile or the demo's.
+        """
+        from . import paths
+
         if factory is None:
             from . import engine as engine_mod
 
             factory = engine_mod.make_engine
+        hand = self.cfg.train.hand or _demo_hand(self.demo)
+        self.hand_path, _ = paths.resolve_hand(hand)
         self.profile = self.cfg.train.profile or getattr(self.demo, "profile", "") or "physical"
-        engine, self.hand_label = factory(self.cfg.train.hand or None, {"profile": self.profile})
+        engine, self.hand_label = factory(str(self.hand_path), {"profile": self.profile})
+        demo_hand = getattr(self.demo, "hand", "")
+        if demo_hand and _label_path(demo_hand) != _label_path(self.hand_label):
+            log.warning("the demo was verified with %s but training simulates %s", demo_hand, self.hand_label)
         self.object_ids = dict(zip(self.data.objects.names, self.data.objects.register(engine)))
         return engine
 
@@ -485,6 +508,7 @@ class Trainer:
             "split": {"train": list(self.data.train), "held_out": list(self.data.held_out)},
             "data": {"meshdata": self.data.meshdata, "trajectories": self.data.trajectories},
             "hand": self.hand_label,
+            "hand_path": str(self.hand_path),
             "profile": self.profile,
             "world_size": self.world_size,
             "versions": {"torch": str(torch.__version__), "numpy": str(np.__version__)},

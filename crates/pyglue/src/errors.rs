@@ -16,11 +16,7 @@ pub fn guard<T>(what: &str, f: impl FnOnce() -> warp_core::Result<T>) -> pyo3::P
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
         Ok(r) => r.map_err(to_py),
         Err(p) => {
-            let msg = p
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_else(|| "unknown panic".into());
+            let msg = warp_core::error::panic_message(p.as_ref());
             Err(PyRuntimeError::new_err(format!("internal error in {what}: {msg}")))
         }
     }

@@ -319,11 +319,7 @@ impl Engine {
             Ok(Ok(())) => {}
             Ok(Err(reason)) => out.diverge(reason),
             Err(panic) => {
-                let msg = panic
-                    .downcast_ref::<String>()
-                    .cloned()
-                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                    .unwrap_or_else(|| "unknown panic".into());
+                let msg = crate::error::panic_message(panic.as_ref());
                 out.diverge(format!("panic inside the physics engine: {msg}"));
             }
         }

@@ -278,9 +278,11 @@ pub struct Scene<'t> {
     /// Rigid body of each hand link (index = `HandModel::links` index).
     links: Vec<RigidBodyHandle>,
     hand_colliders: Vec<ColliderHandle>,
+    multibody: MultibodyIndex,
+    /// Multibody link id of each hand link (index = `HandModel::links` index).
+    mb_links: Vec<usize>,
     /// Generalized-coordinate index of each joint (Isaac order).
     dofs: [usize; NUM_JOINTS],
-    multibody: MultibodyIndex,
     object: Option<(RigidBodyHandle, Vec<ColliderHandle>)>,
 }
 
@@ -348,19 +350,18 @@ impl<'t> Scene<'t> {
                 .insert(links[jt.parent], links[jt.child], jt.joint, true)
                 .expect("the hand is a tree rooted at link 0 (HandModel invariant)");
         }
-        let link_id = |w: &PhysicsWorld, body: RigidBodyHandle| *w.multibody_joints.rigid_body_link(body).expect("hand link is in the multibody");
-        let multibody = link_id(&world, links[0]).multibody;
+        let ids: Vec<MultibodyLinkId> =
+            links.iter().map(|b| *world.multibody_joints.rigid_body_link(*b).expect("hand link is in the multibody")).collect();
+        let multibody = ids[0].multibody;
+        debug_assert!(ids.iter().all(|id| id.multibody == multibody), "the hand is one multibody");
+        let mb_links: Vec<usize> = ids.iter().map(|id| id.id).collect();
         // A new multibody's root starts as a free (6-DoF) joint; forward kinematics sees the fixed root body
         // and drops those DoFs, which shifts every assembly id: read the ids only after it.
-        world.multibody_joints.get_multibody_mut(multibody).unwrap().forward_kinematics(&world.bodies, true);
-        let mut dofs = [0; NUM_JOINTS];
-        for (j, jt) in template.joints.iter().enumerate() {
-            let id = link_id(&world, links[jt.child]);
-            debug_assert_eq!(id.multibody, multibody);
-            dofs[j] = world.multibody_joints.get_multibody(multibody).unwrap().link(id.id).unwrap().assembly_id();
-        }
+        let mb = world.multibody_joints.get_multibody_mut(multibody).unwrap();
+        mb.forward_kinematics(&world.bodies, true);
+        let dofs = std::array::from_fn(|j| mb.link(mb_links[template.joints[j].child]).unwrap().assembly_id());
 
-        let mut scene = Scene { template, world, links, hand_colliders, dofs, multibody, object: None };
+        let mut scene = Scene { template, world, links, hand_colliders, multibody, mb_links, dofs, object: None };
         scene.set_joint_positions(q);
         scene.set_targets(q);
         scene
@@ -376,11 +377,9 @@ impl<'t> Scene<'t> {
         let tpl = self.template;
         let world = &mut self.world;
         let mb = world.multibody_joints.get_multibody_mut(self.multibody).expect("hand multibody");
-        let ndofs = mb.ndofs();
-        let mut disp = vec![0.0f32; ndofs];
+        let mut disp = vec![0.0f32; mb.ndofs()];
         for (j, jt) in tpl.joints.iter().enumerate() {
-            let link = mb.links().find(|l| l.assembly_id() == self.dofs[j] && l.joint().ndofs() == 1).expect("joint link");
-            let current = link.joint().coords()[jt.coord];
+            let current = mb.link(self.mb_links[jt.child]).unwrap().joint().coords()[jt.coord];
             disp[self.dofs[j]] = q[j] as f32 - current;
         }
         mb.apply_displacements(&disp);
@@ -388,12 +387,10 @@ impl<'t> Scene<'t> {
         mb.forward_kinematics(&world.bodies, false);
         mb.update_rigid_bodies(&mut world.bodies, true);
 
-        // Link damping projected on the joint-space diagonal, plus armature.
+        // Link damping projected on the joint-space diagonal (module docs), then armature.
         let hc = &tpl.config.hand;
-        let mut damping = vec![0.0f64; ndofs];
-        for (li, lt) in tpl.links.iter().enumerate().skip(1) {
-            let id = world.multibody_joints.rigid_body_link(self.links[li]).expect("hand link").id;
-            let mb = world.multibody_joints.get_multibody(self.multibody).unwrap();
+        let mut damping = vec![0.0f64; mb.ndofs()];
+        for (lt, &id) in tpl.links.iter().zip(&self.mb_links).skip(1) {
             let jac = mb.body_jacobian(id);
             let rot = from_pose(mb.link(id).unwrap().local_to_world()).rotation.to_rotation_matrix().into_inner();
             let inertia_world = rot * lt.inertia * rot.transpose();
@@ -404,7 +401,6 @@ impl<'t> Scene<'t> {
                     + hc.link_angular_damping * w.dot(&(inertia_world * w));
             }
         }
-        let mb = world.multibody_joints.get_multibody_mut(self.multibody).unwrap();
         for (d, v) in damping.iter().enumerate() {
             mb.damping_mut()[d] = *v as f32;
         }
@@ -415,13 +411,9 @@ impl<'t> Scene<'t> {
 
     /// Sets the 17 PD targets (Isaac order).
     pub fn set_targets(&mut self, q: &[f64; NUM_JOINTS]) {
+        let mb = self.world.multibody_joints.get_multibody_mut(self.multibody).expect("hand multibody");
         for (j, jt) in self.template.joints.iter().enumerate() {
-            let (mb, id) = self
-                .world
-                .multibody_joints
-                .get_mut(MultibodyJointHandle(self.links[jt.child].0))
-                .expect("hand joint");
-            mb.link_mut(id).expect("hand link").joint.data.motors[jt.axis as usize].target_pos = q[j] as f32;
+            mb.link_mut(self.mb_links[jt.child]).expect("hand link").joint.data.motors[jt.axis as usize].target_pos = q[j] as f32;
         }
     }
 
@@ -507,12 +499,10 @@ impl<'t> Scene<'t> {
     /// The 17 joint positions (Isaac order).
     pub fn joint_positions(&self) -> [f64; NUM_JOINTS] {
         let mb = self.mb();
-        let mut q = [0.0; NUM_JOINTS];
-        for (j, jt) in self.template.joints.iter().enumerate() {
-            let id = self.world.multibody_joints.rigid_body_link(self.links[jt.child]).expect("hand link").id;
-            q[j] = mb.link(id).unwrap().joint().coords()[jt.coord] as f64;
-        }
-        q
+        std::array::from_fn(|j| {
+            let jt = &self.template.joints[j];
+            mb.link(self.mb_links[jt.child]).unwrap().joint().coords()[jt.coord] as f64
+        })
     }
 
     /// The 17 joint velocities (Isaac order).
@@ -524,11 +514,6 @@ impl<'t> Scene<'t> {
     /// World pose of hand link `link` (a `HandModel::links` index).
     pub fn link_pose(&self, link: usize) -> Isometry3<f64> {
         from_pose(self.world.bodies[self.links[link]].position())
-    }
-
-    #[doc(hidden)]
-    pub fn link_pose_raw(&self, link: usize) -> Pose {
-        *self.world.bodies[self.links[link]].position()
     }
 
     /// World pose of the hand base link (`rh_hand_base_link`, the "palm" pose of the observation).

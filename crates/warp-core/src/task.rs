@@ -23,7 +23,13 @@ use serde::de::DeserializeOwned;
 use serde_json::{Map, Value};
 
 use crate::error::{Error, Result};
-use crate::hand::HandOptions;
+use crate::hand::{Drive, HandOptions};
+
+/// Armature (kg, kg·m²) of the 6 virtual wrist joints (ours; Isaac uses 0). Without it ~2 % of GraspM3
+/// replays end with the wrist thrown at > 50 m/s when a finger wedges the object against the table; with
+/// it 0.5 %, at unchanged replay success (815 labelled trajectories). rapier-notes R8 recommends the same
+/// 0.01 on the wrist hinges of the MuJoCo cross-check.
+pub const WRIST_ARMATURE: f64 = 0.01;
 
 /// The two readings of the challenge's physics (module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -217,14 +223,23 @@ pub enum FrictionCombine {
     GeometricMean,
 }
 
-/// Contact model (ours: rapier's contacts are soft, R3; numbers from the squeeze test, see
-/// `tests/engine_contact.rs`).
+/// Contact model (ours: rapier's contacts are soft, R3). Measured by `tests/engine_contact.rs` and by
+/// open-loop GraspM3 replays of trajectories Isaac Gym lifted (the numbers in the fields' docs).
+///
+/// Rapier's contact is a spring whose stiffness scales with the pair's effective mass, and a penetrating
+/// contact pushes back at most at `max_corrective_velocity`. At rest that caps one contact's normal force
+/// at F_max = m_eff · v_max / (c · h) (c: the softness' CFM coefficient, h: the substep): ≈ 16 N for the
+/// 20 g box against heavy pads with these defaults, a few N against a bare finger link. Under the
+/// challenge's 500 N·m finger drives the fingers therefore sink ~1 cm into the object (as in MuJoCo,
+/// fidelity-notes.md), and the grasp holds by friction; stiffer or faster-correcting contacts instead let
+/// the kN-scale squeeze squirt the 20 g object out of the hand.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ContactConfig {
-    /// Natural frequency (Hz) of dynamic–dynamic contacts (hand–object). Rapier's default 30 Hz lets a
-    /// squeezed 20 g box sink several mm (R3); the contact spring scales with the effective mass, so light
-    /// objects need a high frequency.
+    /// Natural frequency (Hz) of dynamic–dynamic contacts (hand–object). Squeeze test, 10 N on the 20 g
+    /// box: 0.60 mm with 1 kg pads, 9 mm with 5 g pads; rapier's default 30 Hz, ζ = 10: 9 mm with 1 kg pads.
+    /// 240 Hz halves the depth but dropped replay success (40 Isaac-lifted trajectories, challenge
+    /// profile) from 65 % to 50 %.
     pub natural_frequency: f64,
     /// Damping ratio of dynamic–dynamic contacts.
     pub damping_ratio: f64,
@@ -239,10 +254,11 @@ pub struct ContactConfig {
     /// under-report penetration (R6).
     pub recycling: bool,
     /// Speculative contact distance, m: Isaac's `contact_offset` (§1). Rapier's default 2 cm makes many
-    /// needless pairs around a 5 cm object.
+    /// needless pairs around a 5 cm object (and replayed worse: 35 % vs 50 % at 1 cm).
     pub prediction_distance: f64,
     /// Cap on the penetration push-out velocity, m/s (rapier's default 3; Isaac's
-    /// `max_depenetration_velocity` is 1000, §1).
+    /// `max_depenetration_velocity` is 1000, §1). With 3 m/s squeezed objects are shot out of the hand
+    /// (replay success 30 % → 50 % at 0.3 m/s, same setting as above); it also sets F_max (struct docs).
     pub max_corrective_velocity: f64,
 }
 
@@ -262,18 +278,21 @@ impl Default for ContactConfig {
 }
 
 /// Rapier's solver (ours). Isaac's TGS runs 8 position / 0 velocity iterations (§1); rapier's TGS-soft
-/// equivalent is its substep count.
+/// equivalent is its substep count, each substep running `pgs_iterations` Gauss–Seidel sweeps.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverConfig {
-    /// Rapier `num_solver_iterations`: solver substeps per physics step.
+    /// Rapier `num_solver_iterations`: solver substeps per physics step. The multibody's mass matrix is
+    /// rebuilt every substep, the largest cost of an idle hand: 2 substeps run ≈ 1.7× faster but replayed
+    /// 45–50 % instead of 60–65 % of Isaac-lifted trajectories.
     pub substeps: usize,
-    /// Rapier `num_internal_pgs_iterations` per substep.
+    /// Rapier `num_internal_pgs_iterations` per substep (rapier's default 1). The stiff drives, the light
+    /// fingers and the contacts form a system one sweep does not converge: with 1 no Isaac-lifted
+    /// trajectory was lifted, with 16 most were.
     pub pgs_iterations: usize,
     /// Rapier `num_internal_stabilization_iterations` per substep.
     pub stabilization_iterations: usize,
-    /// Extra substeps for the object's island (rapier `additional_solver_iterations`; helps the 20 g
-    /// object against the much heavier hand).
+    /// Extra substeps for the object's island (rapier `additional_solver_iterations`).
     pub object_additional_iterations: usize,
 }
 
@@ -425,7 +444,10 @@ impl TaskConfig {
             object: ObjectConfig::default(),
             criteria: Criteria::default(),
             hand: HandConfig::default(),
-            hand_model: HandOptions::default(),
+            hand_model: HandOptions {
+                wrist_drive: Drive { armature: WRIST_ARMATURE, ..HandOptions::default().wrist_drive },
+                ..HandOptions::default()
+            },
             contact: ContactConfig::default(),
             solver: SolverConfig::default(),
             divergence: DivergenceConfig::default(),
