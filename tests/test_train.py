@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from _support import write_test_demo
 
 from dexwarp_rs.config import EncoderConfig, PolicyConfig, PPOConfig, PretrainConfig, RunConfig
 from dexwarp_rs.encoder import pretrain, save_encoder
@@ -25,24 +26,6 @@ torch.set_num_threads(1)
 TRAIN_OBJECTS = ("ball_8", "box_cube_6")
 HELD_OUT = ("cyl_can_12",)
 TIMING = {"sim_seconds", "learn_seconds", "episodes_per_second"}
-
-
-def write_test_demo(path: Path) -> Path:
-    """A demo file for plumbing tests: a scripted side grasp of the built-in bottle (episode 0), with o₀ from
-    the engine's warm-up. Not verified to lift (the shipped demo is `dexwarp pick-demo`'s job); training and
-    evaluation only need a well-formed demo here."""
-    from dexwarp_rs import demo as demo_mod
-    from dexwarp_rs import engine as engine_mod
-    from dexwarp_rs import objects, scripted, shapes
-
-    objs = objects.builtin(["bottle"])
-    eps = shapes.load_builtin_episodes("bottle")
-    seq = scripted.candidate(eps.reset_command[0], objs.surface_points[0], float(eps.obj_scale[0]), eps.obj_rotmat[0], scripted.DEFAULT_GRID[0])
-    engine, label = engine_mod.make_engine(None, {"profile": "physical"})
-    (oid,) = objs.register(engine)
-    obs = engine.observe({"object_id": np.array([oid]), "scale": eps.obj_scale[:1], "rotation": eps.obj_rotmat[:1], "reset_command": seq[None, 0], "mass": np.array([0.02]), "friction": np.array([20.0])})
-    d = demo_mod.Demo(actions=seq[1:], reset_command=seq[0], object_pos=obs["obj_pose0"][0, :3], lift_onset=scripted.LIFT_START, wrist_offset=scripted.WRIST_OFFSET.copy(), object="bottle", hand=label, profile="physical", source="test fixture")
-    return d.save(path)
 
 
 # ------------------------------------------------------------------------------------------------
