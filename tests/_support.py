@@ -21,3 +21,16 @@ def write_test_demo(path: Path) -> Path:
     obs = engine.observe({"object_id": np.array([oid]), "scale": eps.obj_scale[:1], "rotation": eps.obj_rotmat[:1], "reset_command": seq[None, 0], "mass": np.array([0.02]), "friction": np.array([20.0])})
     d = demo_mod.Demo(actions=seq[1:], reset_command=seq[0], object_pos=obs["obj_pose0"][0, :3], lift_onset=scripted.LIFT_START, wrist_offset=scripted.WRIST_OFFSET.copy(), object="bottle", hand=label, profile="physical", source="test fixture")
     return d.save(path)
+
+
+def skip_without_data(reason: str) -> None:
+    """Skip a test that needs the reference data, printing why; under ``DEXWARP_REQUIRE_DATA=1`` (CI, which
+    has the data) fail instead, so a missing folder cannot pass silently."""
+    import os
+
+    import pytest
+
+    if os.environ.get("DEXWARP_REQUIRE_DATA") == "1":
+        pytest.fail(reason)
+    print("SKIP:", reason)
+    pytest.skip(reason)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _support import skip_without_data
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -150,9 +151,7 @@ def graspm3():
     """A real GraspM3 trajectory (float32, as shipped): demo = frames 1..69, reset = frame 0."""
     files = sorted(glob.glob(str(TRAJECTORIES / "*.npy")))
     if not files:
-        reason = f"GraspM3 trajectories not found in {TRAJECTORIES} (set DEXWARP_DATA)"
-        print(reason)
-        pytest.skip(reason)
+        skip_without_data(f"GraspM3 trajectories not found in {TRAJECTORIES} (set DEXWARP_DATA)")
     seqs = np.load(files[0], allow_pickle=True).item()["grasp_seqs"]
     assert seqs.dtype == np.float32 and seqs.shape[1:] == (70, 12)
     traj = seqs[0]
@@ -180,9 +179,7 @@ def test_many_real_trajectories_match_reference():
     include one that does not move (|q_g − q₁| < 1e-6, e.g. the ring finger), 3 random actions each."""
     all_files = sorted(glob.glob(str(TRAJECTORIES / "*.npy")))
     if not all_files:
-        reason = f"GraspM3 trajectories not found in {TRAJECTORIES} (set DEXWARP_DATA)"
-        print(reason)
-        pytest.skip(reason)
+        skip_without_data(f"GraspM3 trajectories not found in {TRAJECTORIES} (set DEXWARP_DATA)")
     files = sorted(set(all_files[:2]) | set(all_files[::6]))
     o0 = np.array([0.0, 0.0, 0.66])
     rng = np.random.default_rng(11)
