@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _native
+from . import _native, shapes
 
 # Frames of GraspM3's phase structure (task-spec §7.2 "Phase structure").
 FRAMES = 70
@@ -32,10 +32,10 @@ PALM_FRONT_X = -0.0016 + 0.0187 / 2  # m: the palm face, in base-link x
 FINGER_ROOT_Z = 0.098  # m: MCP joints at z ≈ 0.093–0.103 in the base link
 # Closed finger targets (rad): GraspM3 frame-69 means are thumb_yaw 1.26, thumb_pitch 0.38, fingers 0.42–0.70;
 # a power grasp closes the four fingers further, to a fraction of their 1.60 rad limit.
-OPEN_FINGERS = np.array([0.0, 0.287, 0.082, 0.053, 0.0, 0.0])  # GraspM3 frame-0 means (task-spec §7.2)
+OPEN_FINGERS = np.array(shapes.OPEN_FINGERS)  # GraspM3 frame-0 means (task-spec §7.2)
 FINGER_UPPER = np.array([1.36, 0.58, 1.60, 1.60, 1.60, 1.60])  # joint limits (o6-hand.md)
-WRIST_OFFSET = np.array([0.0, 0.0, 0.6025])  # c: hand root 0.6 + wrist z offset 0.0025 (task-spec §2)
-TABLE_TOP_Z = 0.6
+TABLE_TOP_Z = 0.6  # task-spec §2
+WRIST_OFFSET = np.array([0.0, 0.0, TABLE_TOP_Z + shapes.WRIST_Z_OFFSET])  # c = (0, 0, 0.6025), task-spec §2
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,117 @@
+"""Demo files, scripted candidates, the shipped demo's verification, and the replay report's confusion matrix."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dexwarp_rs import demo, engine, objects, replay, scripted, shapes
+
+
+def small_demo(**kw) -> demo.Demo:
+    base = dict(actions=np.arange(24.0).reshape(2, 12), reset_command=np.zeros(12), object_pos=[0, 0, 0.65],
+                lift_onset=2, wrist_offset=[0, 0, 0.6025])
+    base.update(kw)
+    return demo.Demo(**base)
+
+
+def test_demo_file_round_trip_keeps_numbers_and_identity(tmp_path):
+    d = small_demo(object="x", verification={"success": True})
+    back = demo.Demo.load(d.save(tmp_path / "d.json"))
+    np.testing.assert_array_equal(back.actions, d.actions)
+    assert back.lift_onset == 2 and back.object == "x" and back.verification == {"success": True}
+    assert back.identity() == d.identity()
+    assert small_demo(lift_onset=2, actions=d.actions + 1e-9).identity() != d.identity()
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(actions=np.zeros((2, 11))), "actions"),
+    (dict(object_pos=[0, np.nan, 0]), "object_pos"),
+    (dict(lift_onset=3), "lift_onset"),
+    (dict(lift_onset=1), "lift_onset"),
+])
+def test_bad_demo_fields_are_named(kw, field):
+    with pytest.raises(ValueError, match=field):
+        small_demo(**kw)
+
+
+def test_malformed_demo_files_name_the_file(tmp_path):
+    p = tmp_path / "bad.json"
+    p.write_text("{not json")
+    with pytest.raises(ValueError, match="bad.json"):
+        demo.Demo.load(p)
+    raw = small_demo().to_json()
+    del raw["lift_onset"]
+    p.write_text(json.dumps(raw))
+    with pytest.raises(ValueError, match="lift_onset"):
+        demo.Demo.load(p)
+    raw = small_demo().to_json() | {"surprise": 1}
+    p.write_text(json.dumps(raw))
+    with pytest.raises(ValueError, match="surprise"):
+        demo.Demo.load(p)
+
+
+def test_lift_onset_is_the_first_frame_risen_more_than_2cm():
+    z = np.array([0.70, 0.70, 0.715, 0.7201, 0.80])
+    assert demo.lift_onset(z, 0.70) == 3
+    assert demo.lift_onset(np.full(5, 0.70), 0.70) is None
+
+
+def test_scripted_candidate_has_graspm3_timing():
+    objs = objects.builtin(["bottle_small"])
+    eps = shapes.load_builtin_episodes("bottle_small")
+    k = next(i for i in range(len(eps)) if scripted.is_upright(eps.obj_rotmat[i]))
+    params = scripted.DEFAULT_GRID[0]
+    seq = scripted.candidate(eps.reset_command[k], objs.surface_points[0], float(eps.obj_scale[k]),
+                             eps.obj_rotmat[k], params)
+    assert seq.shape == (scripted.FRAMES, 12)
+    np.testing.assert_array_equal(seq[0], eps.reset_command[k])
+    lift = np.diff(seq[scripted.LIFT_START - 1:, 2])
+    np.testing.assert_allclose(lift, scripted.LIFT_PER_FRAME, atol=1e-12)
+    assert np.all(np.abs(np.diff(seq[:scripted.LIFT_START, 2])) < 0.02)  # no jump before the lift
+    assert np.max(np.abs(np.diff(seq[:, 3:6], axis=0))) < np.pi / 2  # Euler targets continuous
+    closed = seq[scripted.CLOSED_FRAME, 6:12]
+    np.testing.assert_allclose(seq[-1, 6:12], closed)
+    assert np.all(closed >= seq[scripted.CONTACT_FRAME, 6:12] - 1e-12)
+    # Side grasp at the grasp frame: palm normal (+x of the base link) and fingers (+z) horizontal, thumb axis
+    # (y) vertical, and the object's vertical axis in front of the palm, in the fingers' plane.
+    r = engine_rotation(seq[scripted.CONTACT_FRAME, 3:6])
+    assert abs(r[2, 0]) < 1e-9 and abs(r[2, 2]) < 1e-9 and abs(abs(r[2, 1]) - 1) < 1e-9
+    base = seq[scripted.CONTACT_FRAME, :3] + scripted.WRIST_OFFSET - [0, 0, scripted.TABLE_TOP_Z]
+    in_hand = r.T @ (np.array([0.0, 0.0, base[2]]) - base)  # the axis point at the palm's height
+    assert in_hand[0] > 0 and abs(in_hand[1]) < 1e-9
+
+
+def engine_rotation(angles):
+    import dexwarp_rs
+
+    return dexwarp_rs.euler_xyz_to_matrix(np.asarray(angles))
+
+
+def test_shipped_demo_lifts_and_holds_its_object_on_the_builtin_hand():
+    d = demo.load()
+    eng, label = engine.make_engine(str(shapes_hand()), {"profile": d.profile or "physical"})
+    objs = objects.builtin([d.object])
+    ids = dict(zip(objs.names, objs.register(eng)))
+    cand = demo.Candidate(d.object, np.vstack([d.reset_command, d.actions]), d.scale, d.rotation, d.source)
+    (out,) = demo.verify(eng, ids, [cand], 0.02, 20.0, progress=False)
+    assert out["success"] and out["held"], out
+    assert out["lift_onset"] == d.lift_onset
+    np.testing.assert_allclose(out["settled_pos"], d.object_pos, atol=1e-9)
+
+
+def shapes_hand():
+    from dexwarp_rs import paths
+
+    return paths.builtin_hand_urdf()
+
+
+def test_confusion_counts_only_labelled_episodes():
+    ours = np.array([True, True, False, False, True])
+    labels = ["success", "failure", "success", "failure", "unknown"]
+    c = replay.confusion(ours, labels)
+    assert (c["both_success"], c["dexwarp_success_isaac_failure"], c["dexwarp_failure_isaac_success"],
+            c["both_failure"], c["labelled"]) == (1, 1, 1, 1, 4)
+    assert c["agreement"] == 0.5 and c["isaac_successes_reproduced"] == 0.5
