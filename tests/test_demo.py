@@ -115,3 +115,13 @@ def test_confusion_counts_only_labelled_episodes():
     assert (c["both_success"], c["dexwarp_success_isaac_failure"], c["dexwarp_failure_isaac_success"],
             c["both_failure"], c["labelled"]) == (1, 1, 1, 1, 4)
     assert c["agreement"] == 0.5 and c["isaac_successes_reproduced"] == 0.5
+
+
+def test_replay_batch_splits_reset_and_plan():
+    seqs = np.arange(2 * 5 * 12, dtype=np.float64).reshape(2, 5, 12)
+    b = engine.Batch.replay([0, 1], seqs, [0.1, 0.2], np.stack([np.eye(3)] * 2), 0.02, 20.0)
+    np.testing.assert_array_equal(b.reset_command, seqs[:, 0])
+    np.testing.assert_array_equal(b.plans, seqs[:, 1:])
+    assert b.lengths.tolist() == [4, 4] and b.mass.tolist() == [0.02, 0.02]
+    with pytest.raises(ValueError, match="seqs"):
+        engine.Batch.replay([0], seqs[:1, :1], [0.1], np.eye(3)[None], 0.02, 20.0)

@@ -154,16 +154,8 @@ def verify(engine: Any, object_ids: dict[str, int], cands: list[Candidate], mass
     from . import engine as engine_mod
 
     n = len(cands)
-    batch = engine_mod.Batch(
-        object_id=np.array([object_ids[c.object] for c in cands], dtype=np.int64),
-        scale=np.array([c.scale for c in cands]),
-        rotation=np.stack([c.rotation for c in cands]),
-        reset_command=np.stack([c.seq[0] for c in cands]),
-        plans=np.stack([c.seq[1:] for c in cands]),
-        lengths=np.full(n, cands[0].seq.shape[0] - 1, dtype=np.int64),
-        mass=np.full(n, mass),
-        friction=np.full(n, friction),
-    )
+    batch = engine_mod.Batch.replay([object_ids[c.object] for c in cands], np.stack([c.seq for c in cands]),
+                                    [c.scale for c in cands], np.stack([c.rotation for c in cands]), mass, friction)
     res = engine_mod.rollout_chunks(engine, batch, record=np.ones(n, dtype=bool), progress=progress,
                                     desc="verifying candidates")
     out = []

@@ -71,6 +71,20 @@ class Batch:
         if self.lengths.shape != (n,):
             raise ValueError(f"batch['lengths']: expected shape ({n},), got {self.lengths.shape}")
 
+    @classmethod
+    def replay(cls, object_id: Sequence[int], seqs: np.ndarray, scale: Sequence[float], rotation: np.ndarray,
+               mass: float, friction: float) -> Batch:
+        """Open-loop replays of full command sequences (N, T, 12): frame 0 is the reset pose, frames 1..T−1 the
+        plan (the challenge's demo filter, task-spec §7.3), every episode at the same mass and friction."""
+        seqs = np.asarray(seqs, dtype=np.float64)
+        if seqs.ndim != 3 or seqs.shape[1] < 2 or seqs.shape[2] != COMMAND_DIM:
+            raise ValueError(f"seqs: expected shape (N, T >= 2, {COMMAND_DIM}), got {seqs.shape}")
+        n = seqs.shape[0]
+        return cls(object_id=np.asarray(object_id, dtype=np.int64), scale=np.asarray(scale, dtype=np.float64),
+                   rotation=np.asarray(rotation, dtype=np.float64), reset_command=seqs[:, 0], plans=seqs[:, 1:],
+                   lengths=np.full(n, seqs.shape[1] - 1, dtype=np.int64), mass=np.full(n, mass),
+                   friction=np.full(n, friction))
+
     def __len__(self) -> int:
         return int(self.object_id.shape[0])
 

@@ -44,13 +44,8 @@ def build(traj_dir: Path, names: list[str], ids: dict[str, int], profile: str, m
             seqs.append(traj.grasp_seqs[b])
             scale.append(traj.obj_scale[b])
             rot.append(traj.obj_rotmat[b])
-    seqs_a = np.stack(seqs)
-    n = len(ep_names)
-    batch = engine_mod.Batch(
-        object_id=np.array([ids[n_] for n_ in ep_names], dtype=np.int64), scale=np.array(scale, dtype=np.float64),
-        rotation=np.stack(rot).astype(np.float64), reset_command=seqs_a[:, 0], plans=seqs_a[:, 1:],
-        lengths=np.full(n, seqs_a.shape[1] - 1, dtype=np.int64), mass=np.full(n, mass),
-        friction=np.full(n, friction))
+    batch = engine_mod.Batch.replay([ids[n_] for n_ in ep_names], np.stack(seqs), scale, np.stack(rot), mass,
+                                    friction)
     return ReplaySet(ep_names, np.array(idx), batch)
 
 
