@@ -1,7 +1,9 @@
 """Fidelity sweep: per task-config override, how the engine's replays agree with Isaac Gym's labels.
 
 Replays every `stride`-th Isaac-labelled GraspM3 trajectory (canonicalised like Isaac's filter) for each config
-and prints the per-trajectory agreement, the share of Isaac's known successes reproduced and the success rate.
+and prints the per-trajectory agreement, the share of Isaac's known successes reproduced, the success rate, and
+how far the driven finger joints stay from their targets while the object is held (mean |target − q| over plan
+frames 36–55, median over the episodes that succeed here; Isaac's stay ≈0.11 rad short, fidelity notes).
 
     python benchmarks/fidelity_sweep.py '[{}, {"solver": {"substeps": 8}}]' --stride 3
 """
@@ -40,12 +42,35 @@ def main() -> None:
         sel = sel[:: args.stride]
         batch = {k: v[sel] for k, v in rs.batch.as_dict().items()}
         t0 = time.perf_counter()
-        res = eng.rollout(batch)
-        conf = replay.confusion(res["success"].astype(bool), [lab[i].label for i in sel])
+        res = eng.rollout(batch, record=np.ones(len(sel), dtype=bool))
+        ok = res["success"].astype(bool)
+        conf = replay.confusion(ok, [lab[i].label for i in sel])
+        gap = finger_gap(eng, batch, res)
         print(f"{json.dumps(override)}: n={conf['labelled']} agreement={conf['agreement']:.3f} "
               f"isaac_successes_reproduced={conf['isaac_successes_reproduced']:.3f} "
               f"success={conf['dexwarp_success_rate_on_labelled']:.3f} "
+              f"finger_gap_rad={np.nanmedian(gap[ok]) if ok.any() else float('nan'):.4f} "
               f"diverged={int(np.sum(res['status'] != 0))} ({time.perf_counter() - t0:.0f} s)", flush=True)
+
+
+HOLD_FRAMES = slice(36, 56)  # plan frames with the fingers closed and the object lifting (t_l ≈ 34, task-spec §7)
+
+
+def finger_gap(eng, batch: dict, res: dict) -> np.ndarray:
+    """Per episode: mean over HOLD_FRAMES and the driven finger joints of target − position, rad (NaN for a
+    diverged episode). Row k of the trace is the state after plan frame k (row 0: after the warm-up)."""
+    joints = eng.describe_hand()["joints"]
+    driven = [(j, jt["command"]["action"]) for j, jt in enumerate(joints) if jt["kind"] == "revolute"
+              and "action" in jt["command"] and jt["command"]["action"] >= 6]
+    q = res["trace_joint_pos"]
+    plans = batch["plans"]
+    frames = np.arange(q.shape[1])[HOLD_FRAMES]
+    out = np.full(len(q), np.nan)
+    for e in range(len(q)):
+        f = frames[frames <= batch["lengths"][e]]
+        if len(f) and np.all(np.isfinite(q[e, f])):
+            out[e] = np.mean([plans[e, f - 1, a] - q[e, f, j] for j, a in driven])
+    return out
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """Learning configs: defaults from the method, TOML round trip, unknown keys and bad values named."""
 
+from pathlib import Path
 import math
 
 import pytest
@@ -62,6 +63,8 @@ def test_partial_file_keeps_defaults_and_int_is_accepted_as_float(tmp_path):
         ("[ppo]\nlr_init = 0.5\n", "ppo.lr_init"),
         ("[ppo]\nkl_estimator = 'exact'\n", "ppo.kl_estimator"),
         ("[train]\nreward = 'lift'\n", "train.reward"),
+        ("[train]\nsplit_seed = -2\n", "train.split_seed"),
+        ("[train]\nnum_threads = -1\n", "train.num_threads"),
         ("[train]\nobjects = ['a']\nheld_out = ['a']\n", "share ['a']"),
         ("[policy]\nhidden_sizes = [64, -1]\n", "policy.hidden_sizes"),
         ("[policy]\nactivation = 'gelu'\n", "policy.activation"),
@@ -90,3 +93,11 @@ def test_direct_validation_names_the_field():
         PPOConfig(lr_min=1e-2, lr_max=1e-3).validate()
     with pytest.raises(ConfigError, match="ppo.clip_eps"):
         PPOConfig(clip_eps=float("nan")).validate()
+
+
+def test_shipped_run_configs_load():
+    folder = Path(__file__).resolve().parents[1] / "configs"
+    assert len([load_config(p) for p in sorted(folder.glob("*.toml"))]) >= 2
+    cfg = load_config(folder / "graspm3-sample.toml")
+    assert cfg.train.held_out_count >= 10 and cfg.train.split_seed >= 0  # the issue's seeded ≥ 10 held-out split
+    assert load_config(folder / "small-batch.toml").policy.init_sigma < RunConfig().policy.init_sigma

@@ -509,8 +509,9 @@ def test_repo_paths_in_a_checkout():
     if root is None:
         pytest.skip("installed package: no checkout")
     assert (root / "pyproject.toml").is_file()
-    assert paths.assets_dir() == root / "assets"
-    assert paths.builtin_hand_urdf() == root / "assets" / "hand" / "o6_builtin.urdf"
+    # <repo>/assets links to the package's own assets/, which wheels ship.
+    assert (root / "assets").resolve() == paths.assets_dir().resolve() == root / "python" / "dexwarp_rs" / "assets"
+    assert paths.builtin_hand_urdf().resolve() == (root / "assets" / "hand" / "o6_builtin.urdf").resolve()
 
 
 def test_object_seed_is_per_name():
@@ -529,6 +530,8 @@ def test_assets_dir_searches_upward_for_a_dexwarp_assets_folder(tmp_path, monkey
     (tmp_path / "assets" / "objects").mkdir()
     assert paths.assets_dir() == tmp_path / "assets"
     assert paths.repo_root() is None  # no pyproject.toml above: an installed package
+    (package / "assets" / "hand").mkdir(parents=True)  # a wheel's layout: the package's own copy comes first
+    assert paths.assets_dir() == package / "assets"
     monkeypatch.setenv("DEXWARP_ASSETS", str(tmp_path / "missing"))
     with pytest.raises(FileNotFoundError, match="DEXWARP_ASSETS"):
         paths.assets_dir()

@@ -125,3 +125,54 @@ def test_replay_batch_splits_reset_and_plan():
     assert b.lengths.tolist() == [4, 4] and b.mass.tolist() == [0.02, 0.02]
     with pytest.raises(ValueError, match="seqs"):
         engine.Batch.replay([0], seqs[:1, :1], [0.1], np.eye(3)[None], 0.02, 20.0)
+
+
+def test_pick_keeps_the_best_ranked_verified_candidate():
+    d = demo.load()
+    eng, label = engine.make_engine(str(shapes_hand()), {"profile": d.profile or "physical"})
+    objs = objects.builtin([d.object])
+    ids = dict(zip(objs.names, objs.register(eng)))
+    good = demo.Candidate(d.object, np.vstack([d.reset_command, d.actions]), d.scale, d.rotation, "good")
+    still = np.vstack([d.reset_command] * (len(d.actions) + 1))  # never moves: cannot verify
+    cands = [good, demo.Candidate(d.object, still, d.scale, d.rotation, "still"),
+             demo.Candidate(d.object, good.seq, d.scale, d.rotation, "good again")]
+    ranks = {"good": 0.1, "good again": 0.7}
+    kept, outcomes = demo.pick(eng, ids, cands, label, "physical", 0.02, 20.0, progress=False,
+                               rank=lambda dm: ranks[dm.source])
+    assert kept.source == "good again" and kept.verification["rank"] == 0.7
+    assert "rank" not in outcomes[1] and outcomes[0]["rank"] == 0.1  # only verified candidates are ranked
+    plain, _ = demo.pick(eng, ids, cands, label, "physical", 0.02, 20.0, progress=False)
+    assert plain.source == "good" and "rank" not in plain.verification  # ties on lift: the first
+
+
+def test_shipped_demo_records_its_transfer_rank():
+    d = demo.load()
+    if "rank" not in d.verification:
+        pytest.fail("the shipped demo was not picked with --rank-by transfer")
+    eng, _ = engine.make_engine(str(shapes_hand()), {"profile": d.profile or "physical"})
+    rank = demo.transfer_rank(eng, None, None, None, 2, 0.02, 20.0)
+    assert rank(d) == pytest.approx(d.verification["rank"], abs=1e-12)
+
+
+def test_trace_fidelity_against_isaac_height_traces():
+    from types import SimpleNamespace
+
+    frames = 70
+    isaac = np.full(frames, 0.65)
+    isaac[35:] += 0.3 * np.linspace(0, 1, frames - 35)  # Isaac lifts from frame 35
+    ours_ok = isaac + 0.001  # 1 mm off all along: reproduced
+    ours_miss = np.full(frames, 0.65)  # never lifts: parts at the first frame 1 cm above 0.65
+    first_off = int(np.argmax(np.abs(ours_miss - isaac) > replay.DIVERGENCE_M))
+    rs = replay.ReplaySet(["a", "a", "b"], np.array([0, 1, 0]), None)
+    pose = np.zeros((3, frames, 7))
+    pose[0, :, 2], pose[1, :, 2], pose[2, :, 2] = ours_ok, ours_miss, ours_ok
+    res = {"trace_index": np.array([0, 1, 2]), "trace_obj_pose": pose, "success": np.array([True, False, True]),
+           "settled_pos": np.array([[0, 0, 0.6505], [0, 0, 0.65], [0, 0, 0.65]])}
+    traces = {("a", 0): SimpleNamespace(object_z=isaac, settled_z=0.65),
+              ("a", 1): SimpleNamespace(object_z=isaac, settled_z=0.65)}  # ("b", 0) has no Isaac trace
+    t = replay.trace_fidelity(rs, res, traces)
+    assert t["episodes"] == 2 and t["reproduced"] == 0.5
+    assert t["height_rms_m"]["median_on_reproduced"] == pytest.approx(0.001)
+    assert t["settled_abs_err_m"]["share_within_2mm"] == 1.0
+    assert t["first_frame_off_by_1cm"]["reproduced"] == {"quartiles": [70.0, 70.0, 70.0], "episodes": 1}
+    assert t["first_frame_off_by_1cm"]["missed"]["quartiles"] == [float(first_off)] * 3 and 35 < first_off < 40

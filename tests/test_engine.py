@@ -165,7 +165,11 @@ def test_default_task_config_lists_every_section_and_profiles_differ():
     assert phys["timing"] == {"physics_dt": 1 / 120, "steps_per_control": 6, "steps_before_object": 2, "warmup_steps": 120}
     assert phys["object"]["default_mass"] == 0.02 and phys["object"]["default_friction"] == 20.0
     assert not phys["quirks"]["friction_first_piece_only"] and chal["quirks"]["friction_first_piece_only"]
-    assert {k for k in phys if phys[k] != chal[k]} == {"profile", "quirks"}
+    assert {k for k in phys if phys[k] != chal[k]} == {"profile", "quirks", "hand_model"}
+    # hand_model differs only in the finger armature (physical: a servo's reflected inertia; Isaac: 0)
+    assert phys["hand_model"]["finger_drive"]["armature"] > 0 == chal["hand_model"]["finger_drive"]["armature"]
+    assert {**phys["hand_model"]["finger_drive"], "armature": 0.0} == chal["hand_model"]["finger_drive"]
+    assert {k: v for k, v in phys["hand_model"].items() if k != "finger_drive"} == {k: v for k, v in chal["hand_model"].items() if k != "finger_drive"}
     # The engine reports the effective configuration: defaults + overrides.
     e, _ = engine_mod.make_engine(None, {"profile": "challenge", "contact": {"natural_frequency": 200.0}})
     cfg = e.task_config()

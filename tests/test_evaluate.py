@@ -145,3 +145,27 @@ def test_cli_rejects_a_foreign_encoder(checkpoint, tmp_path):
     args = parser.parse_args(["eval", "--checkpoint", path, "--encoder", str(other), "--quiet"])
     with pytest.raises(ValueError, match="is not the one"):
         args.func(args)
+
+
+def test_exported_model_evaluates_like_its_checkpoint_and_cannot_be_resumed(checkpoint, tmp_path):
+    from dexwarp_rs import evaluate as evaluate_mod
+    from dexwarp_rs.train import MODEL_FORMAT, export_model
+
+    _, path = checkpoint
+    model = export_model(path, tmp_path / "model")
+    assert model.stat().st_size < Path(path).stat().st_size  # no optimiser state
+    assert (tmp_path / "model" / "config.toml").is_file() and (tmp_path / "model" / "metrics.csv").is_file()
+    shipped = load_checkpoint(model, allow_model=True)
+    assert shipped["format"] == MODEL_FORMAT and "ppo" not in shipped and "rng" not in shipped
+    with pytest.raises(ValueError, match="cannot be resumed"):
+        load_checkpoint(model)
+    parser = argparse.ArgumentParser()
+    evaluate_mod.register(parser.add_subparsers())
+    reports = []
+    for ck, name in ((path, "ckpt"), (str(model), "model")):
+        out = tmp_path / f"{name}.json"
+        args = parser.parse_args(["eval", "--checkpoint", ck, "--objects", *OBJECTS, *HELD_OUT, "--max-trajectories", "1", "--track", "easy", "--json", str(out), "--out", str(tmp_path / f"eval_{name}"), "--quiet"])
+        assert args.func(args) == 0
+        reports.append(json.loads(out.read_text()))
+    for key in ("easy", "no_warp_baseline", "per_object"):
+        assert reports[0][key] == reports[1][key]

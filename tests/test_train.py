@@ -18,8 +18,11 @@ from dexwarp_rs.train import (
     episode_reward,
     episode_schedule,
     load_checkpoint,
+    _demo_hand,
+    held_out_split,
     load_training_data,
 )
+from dexwarp_rs import paths
 
 torch.set_num_threads(1)
 
@@ -47,6 +50,27 @@ def test_schedule_rotates_every_k_iterations_and_covers_the_pool():
     assert used == {0, 1}
 
 
+def test_held_out_split_is_seeded_by_object():
+    names = [f"obj{i:02d}" for i in range(60)]
+    assert held_out_split(names, 4, -1) == tuple(names[-4:])  # -1: the last names sorted
+    a = held_out_split(names, 12, 0)
+    assert len(a) == len(set(a)) == 12 and set(a) <= set(names) and list(a) == sorted(a)
+    assert held_out_split(list(reversed(names)), 12, 0) == a  # the order the names come in does not matter
+    assert held_out_split(names, 12, 1) != a and held_out_split(names, 12, 0) == a
+    assert a != tuple(names[-12:])
+
+
+def test_demo_hand_is_found_on_another_machine():
+    class D:
+        hand = "built-in hand (/elsewhere/assets/hand/o6_builtin.urdf)"
+
+    assert Path(_demo_hand(D())) == paths.builtin_hand_urdf()
+    D.hand = f"user URDF ({paths.builtin_hand_urdf()})"  # a file that exists is used as named
+    assert Path(_demo_hand(D())) == paths.builtin_hand_urdf()
+    D.hand = "user URDF (/elsewhere/my_hand.urdf)"  # a user's file that is gone: no guess
+    assert _demo_hand(D()) is None
+
+
 def test_episode_reward_kinds_and_divergence():
     result = {
         "success": np.array([True, True, False, False, True]),
@@ -68,6 +92,8 @@ def test_training_data_split_and_errors():
     every = load_training_data("", "", (), held_out_count=4)  # the default split of `dexwarp train`
     names = sorted(every.objects.names)
     assert every.held_out == tuple(names[-4:]) and set(every.train) == set(names[:-4])
+    seeded = load_training_data("", "", (), held_out_count=4, split_seed=3)
+    assert seeded.held_out == held_out_split(names, 4, 3) and set(seeded.train) == set(names) - set(seeded.held_out)
     assert load_training_data("", "", TRAIN_OBJECTS, held_out_count=4).held_out == ()  # explicit list: as given
     with pytest.raises(ValueError, match=r"objects: no trajectory file .* \['no_such_object'\]"):
         load_training_data("", "", ("no_such_object",))

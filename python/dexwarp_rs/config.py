@@ -199,6 +199,9 @@ class TrainConfig:
     # When `held_out` and `objects` are empty: hold out this many objects (the last names, sorted), so a run reports
     # train vs held-out objects. With the 28 built-in shapes the default keeps 24 for training.
     held_out_count: int = 4
+    # How those `held_out_count` objects are chosen: -1 = the last names in sorted order (the built-in default
+    # run); a seed ≥ 0 = a seeded random draw by object (the GraspM3 run, numpy default_rng(split_seed)).
+    split_seed: int = -1
     demo: str = ""  # "" = assets/demo/builtin_demo.json
     encoder: str = ""  # "" = assets/encoder/pointnet_encoder.pt
     # "" = the hand the demo was verified with (method.md §1), else paths.resolve_hand's default
@@ -227,6 +230,9 @@ class TrainConfig:
     # The engine always runs on the CPU.
     device: str = "cpu"
     out_dir: str = "runs/train"
+    # Rayon threads of the engine (0 = every core). Results do not depend on it; it lets a long run leave
+    # cores free for other work.
+    num_threads: int = 0
     checkpoint_every: int = 10  # iterations; the last iteration is always checkpointed
 
     def validate(self) -> None:
@@ -235,6 +241,9 @@ class TrainConfig:
         _positive_int(self, "rotate_every")
         _nonneg_int(self, "trajectory_pool")
         _nonneg_int(self, "held_out_count")
+        if not isinstance(self.split_seed, int) or self.split_seed < -1:
+            raise ConfigError(f"train.split_seed: expected -1 (sorted) or a seed >= 0, got {self.split_seed!r}")
+        _nonneg_int(self, "num_threads")
         if self.reward not in REWARD_KINDS:
             raise ConfigError(f"train.reward: {self.reward!r} is not one of {list(REWARD_KINDS)}")
         _positive_float(self, "mass")

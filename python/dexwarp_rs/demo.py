@@ -17,7 +17,7 @@ import json
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -172,22 +172,59 @@ def verify(engine: Any, object_ids: dict[str, int], cands: list[Candidate], mass
 
 
 def pick(engine: Any, object_ids: dict[str, int], cands: list[Candidate], hand_label: str, profile: str,
-         mass: float, friction: float, progress: bool = True) -> tuple[Demo | None, list[dict[str, Any]]]:
-    """Verify candidates and keep the best verified one (success ∧ held, lift onset found; then the largest
-    final lift). The demo is None when no candidate verifies."""
+         mass: float, friction: float, progress: bool = True,
+         rank: Callable[[Demo], float] | None = None) -> tuple[Demo | None, list[dict[str, Any]]]:
+    """Verify candidates and keep the best verified one (success ∧ held, lift onset found). Best = the
+    largest final lift, or with `rank` the highest rank(demo) (ties: the larger final lift); the chosen
+    demo's rank is recorded in its verification as ``rank``. The demo is None when no candidate verifies."""
     outcomes = verify(engine, object_ids, cands, mass, friction, progress)
     ok = [i for i, o in enumerate(outcomes) if o["success"] and o["held"] and o["lift_onset"] is not None
           and o["lift_onset"] >= 2]
     if not ok:
         return None, outcomes
-    best = max(ok, key=lambda i: outcomes[i]["final_lift_m"])
-    c, o = cands[best], outcomes[best]
-    demo = Demo(actions=c.seq[1:], reset_command=c.seq[0], object_pos=np.array(o["settled_pos"]),
-                lift_onset=o["lift_onset"], wrist_offset=scripted.WRIST_OFFSET.copy(), object=c.object,
-                scale=c.scale, rotation=c.rotation, source=c.source, hand=hand_label, profile=profile,
-                verification={k: o[k] for k in ("success", "held", "final_lift_m", "max_lift_m")}
-                | {"candidates": len(cands), "verified": len(ok), "mass": mass, "friction": friction})
+
+    def make(i: int) -> Demo:
+        c, o = cands[i], outcomes[i]
+        return Demo(actions=c.seq[1:], reset_command=c.seq[0], object_pos=np.array(o["settled_pos"]),
+                    lift_onset=o["lift_onset"], wrist_offset=scripted.WRIST_OFFSET.copy(), object=c.object,
+                    scale=c.scale, rotation=c.rotation, source=c.source, hand=hand_label, profile=profile,
+                    verification={k: o[k] for k in ("success", "held", "final_lift_m", "max_lift_m")}
+                    | {"candidates": len(cands), "verified": len(ok), "mass": mass, "friction": friction})
+
+    scores = {i: rank(make(i)) for i in ok} if rank is not None else {}
+    for i, v in scores.items():
+        outcomes[i]["rank"] = v
+    best = max(ok, key=lambda i: (scores.get(i, 0.0), outcomes[i]["final_lift_m"]))
+    demo = make(best)
+    if rank is not None:
+        demo.verification["rank"] = scores[best]
     return demo, outcomes
+
+
+def transfer_rank(engine: Any, run_config: str | None, meshdata: str | None, trajectories: str | None,
+                  episodes_per_object: int, mass: float, friction: float) -> Callable[[Demo], float]:
+    """rank(demo) = the share of the no-warp replays of `demo` that succeed and hold on the training objects of
+    a run config (its [train] objects and split; default: `dexwarp train`'s), trajectory indices
+    0..episodes_per_object−1 of each: a demo meant for warping should already work beyond its own object."""
+    from . import config, train
+
+    tc = config.load_config(run_config).train
+    tdata = train.load_training_data(meshdata or tc.meshdata, trajectories or tc.trajectories, tc.objects,
+                                     tc.held_out, tc.held_out_count, tc.canonicalise, tc.split_seed)
+    ids = {n: i for i, n in enumerate(engine.object_names())}  # the candidates' objects are registered already
+    new = [n for n in tdata.objects.names if n not in ids]
+    if new:
+        ids |= dict(zip(new, tdata.objects.subset(new).register(engine)))
+    eps = [(n, k) for n in tdata.train for k in range(min(episodes_per_object, tdata.trajectory_count(n)))]
+    batch = train.engine_batch(tdata, ids, eps, mass, friction)
+    settled = np.asarray(engine.observe(batch)["obj_pose0"], dtype=np.float64)[:, :3]
+
+    def rank(demo: Demo) -> float:
+        plans, lengths = train.warp_plans(demo, np.zeros((len(eps), COMMAND_DIM)), settled, batch["reset_command"])
+        r = engine.rollout(dict(batch, plans=plans, lengths=lengths))
+        return float(np.mean(np.asarray(r["success"], bool) & np.asarray(r["held"], bool)))
+
+    return rank
 
 
 # --- CLI -------------------------------------------------------------------------------------------------------
@@ -202,6 +239,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", default="physical", choices=("physical", "challenge"))
     p.add_argument("--out", default=None, help="demo file to write (default: assets/demo/builtin_demo.json "
                    "for the built-in objects, else ./demo.json)")
+    p.add_argument("--rank-by", choices=("lift", "transfer"), default="lift",
+                   help="which verified candidate to keep: the largest final lift, or the one whose no-warp replay "
+                   "succeeds most often on the training objects of --transfer-config (default: dexwarp train's)")
+    p.add_argument("--transfer-config", metavar="TOML", help="run config whose [train] objects rank --rank-by transfer")
+    p.add_argument("--transfer-episodes", type=int, default=2, help="trajectory indices per object for --rank-by transfer")
     p.add_argument("--json", dest="json_path", help="write the candidates' outcomes to this JSON file")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
@@ -254,7 +296,11 @@ def run(args: argparse.Namespace) -> int:
     cfg = engine.task_config()
     mass, friction = cfg["object"]["default_mass"], cfg["object"]["default_friction"]
     print(f"hand: {hand_label}; profile {args.profile}; {len(cands)} candidates on {', '.join(objs.names)}")
-    demo, outcomes = pick(engine, ids, cands, hand_label, args.profile, mass, friction, not args.no_progress)
+    rank = None
+    if args.rank_by == "transfer":
+        rank = transfer_rank(engine, args.transfer_config, args.meshdata, args.trajectories, args.transfer_episodes,
+                             mass, friction)
+    demo, outcomes = pick(engine, ids, cands, hand_label, args.profile, mass, friction, not args.no_progress, rank)
     if args.json_path:
         Path(args.json_path).write_text(json.dumps({"kept": demo.source if demo else None, "candidates": [
             {"source": c.source, **o} for c, o in zip(cands, outcomes)]}, indent=1))
@@ -265,6 +311,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else (builtin_demo_path() if not graspm3 else Path("demo.json"))
     demo.save(out)
     v = demo.verification
+    ranked = f"; no-warp success on the transfer objects {v['rank']:.3f}" if "rank" in v else ""
     print(f"kept: {demo.source}\n  verified {v['verified']}/{v['candidates']} candidates; lift onset t_l = "
-          f"{demo.lift_onset}; final lift {v['final_lift_m']:.3f} m\n  wrote {out}")
+          f"{demo.lift_onset}; final lift {v['final_lift_m']:.3f} m{ranked}\n  wrote {out}")
     return 0

@@ -35,7 +35,7 @@ import torch
 from .config import EvalConfig, RunConfig
 from .encoder import load_encoder
 from .policy import WarpPolicy, pose_observation
-from .train import EmbeddingCache, TrainingData, demo_from_record, engine_batch, load_checkpoint, load_training_data, warp_plans
+from .train import ENCODER_RELPATH, EmbeddingCache, TrainingData, demo_from_record, engine_batch, load_checkpoint, load_training_data, locate_hand, warp_plans
 
 __all__ = ["TRACKS", "track_physics", "evaluate", "summarise", "register"]
 
@@ -200,18 +200,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run_eval)
 
 
+def _encoder_path(recorded: str) -> str:
+    """The encoder a checkpoint recorded, or, when that file is not on this machine, the built-in one (the
+    identity check that follows catches a mismatch)."""
+    if Path(recorded).is_file():
+        return recorded
+    from . import paths
+
+    return str(paths.assets_dir() / ENCODER_RELPATH)
+
+
 def _run_eval(args: argparse.Namespace) -> int:
     import dataclasses
 
     from . import engine as engine_mod
 
-    ckpt = load_checkpoint(args.checkpoint)
+    ckpt = load_checkpoint(args.checkpoint, allow_model=True)
     cfg = RunConfig.from_dict(ckpt["config"], source=f"checkpoint {args.checkpoint}")
     overrides = {"chunk": args.chunk, "max_trajectories": args.max_trajectories, "seed": args.seed}
     ecfg = dataclasses.replace(cfg.evaluate, **{k: v for k, v in overrides.items() if v is not None})
     ecfg.validate()
 
-    encoder = load_encoder(args.encoder or ckpt["encoder"]["path"])
+    encoder = load_encoder(args.encoder or _encoder_path(ckpt["encoder"]["path"]))
     if encoder.identity != ckpt["encoder"]["identity"]:
         raise ValueError(f"encoder {encoder.source} is not the one {args.checkpoint} was trained with")
     demo = demo_from_record(ckpt["demo"])
@@ -219,7 +229,10 @@ def _run_eval(args: argparse.Namespace) -> int:
     policy = WarpPolicy(cfg.policy, encoder.latent_dim)
     policy.load_state_dict(ckpt["policy"])
     # The hand the policy was trained with (recorded in the checkpoint) unless --hand says otherwise.
-    engine, hand_label = engine_mod.make_engine(args.hand or ckpt.get("hand_path") or None, {"profile": ckpt.get("profile") or "physical"})
+    hand = args.hand or locate_hand(ckpt.get("hand", ""))
+    if hand is None:
+        raise FileNotFoundError(f"{args.checkpoint} was trained with {ckpt.get('hand')!r}, which is not on this machine: pass --hand")
+    engine, hand_label = engine_mod.make_engine(hand, {"profile": ckpt.get("profile") or "physical"})
     object_ids = dict(zip(data.objects.names, data.objects.register(engine)))
     split = {n: "train" for n in ckpt["split"]["train"]} | {n: "held_out" for n in ckpt["split"]["held_out"]}
     tracks = TRACKS if args.track == "both" else (args.track,)

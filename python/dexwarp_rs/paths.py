@@ -5,11 +5,10 @@ Lookup rules (each function documents its own):
 * Reference data (GraspM3 sample, official hand): ``$DEXWARP_DATA``, else ``<repo>/../shared/data`` when that
   folder exists, else none. ``<repo>`` is the source checkout: the nearest folder above this package that holds
   a ``pyproject.toml``. An installed wheel has no checkout, so there only ``$DEXWARP_DATA`` works.
-* Built-in assets (the generated objects, the built-in hand): ``$DEXWARP_ASSETS``, else the first ``assets/``
-  folder (holding ``objects/`` or ``hand/``) found searching upward from this package: in a checkout, and for a
-  package installed into a virtual environment inside the checkout, that is ``<repo>/assets``. Wheels do not
-  ship a copy of ``assets/`` yet, so a package installed elsewhere must point ``$DEXWARP_ASSETS`` at a
-  checkout's ``assets/``.
+* Built-in assets (the generated objects, the built-in hand, the demo, the encoder): ``$DEXWARP_ASSETS``, else
+  the first ``assets/`` folder (holding ``objects/`` or ``hand/``) found searching upward from inside this
+  package: the package's own ``dexwarp_rs/assets``, which wheels ship and which ``<repo>/assets`` links to in a
+  checkout.
 * Cache (CoACD decompositions of user meshes): ``$DEXWARP_CACHE``, else ``~/.cache/dexwarp``.
 """
 
@@ -80,13 +79,13 @@ _ASSET_MARKERS = ("objects", "hand")
 
 def assets_dir() -> Path:
     """The built-in assets folder: ``$DEXWARP_ASSETS``, else the first ``assets/`` holding ``objects/`` or
-    ``hand/`` found searching upward from this package (in a checkout: ``<repo>/assets``). Raises
-    FileNotFoundError naming every place looked at."""
+    ``hand/`` found searching upward from inside this package (the package's own ``assets/``, shipped in
+    wheels). Raises FileNotFoundError naming every place looked at."""
     explicit = _env_dir(ASSETS_ENV)
     if explicit is not None:
         return explicit
     looked = []
-    for folder in _PACKAGE_DIR.parents:
+    for folder in (_PACKAGE_DIR, *_PACKAGE_DIR.parents):
         candidate = folder / "assets"
         looked.append(str(candidate))
         if any((candidate / marker).is_dir() for marker in _ASSET_MARKERS):
@@ -94,7 +93,7 @@ def assets_dir() -> Path:
     raise FileNotFoundError(
         "dexwarp's built-in assets folder was not found: no 'assets/' with objects/ or hand/ in "
         + ", ".join(looked)
-        + f". Installed packages do not ship it yet; set ${ASSETS_ENV} to a checkout's assets/ folder."
+        + f". The package is incomplete; reinstall it or set ${ASSETS_ENV} to a checkout's assets/ folder."
     )
 
 

@@ -68,9 +68,14 @@ def confusion(ours: np.ndarray, labels: list[str | None]) -> dict[str, Any]:
     return m
 
 
+DIVERGENCE_M = 0.01  # a height trace "parts" from Isaac's where they differ by more than 1 cm
+
+
 def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> dict[str, Any]:
-    """On Isaac's known successes: reproduced share, object-height RMS (frames 0..69) and settled-height error."""
-    rms, settled, reproduced = [], [], []
+    """On Isaac's known successes: reproduced share, object-height RMS (frames 0..69), settled-height error, and
+    where the height trace first parts from Isaac's by more than DIVERGENCE_M (frame index; the trace length when
+    it never does), for the reproduced and the missed ones."""
+    rms, settled, reproduced, parted = [], [], [], []
     rows = res["trace_index"].tolist()
     for i, (name, b) in enumerate(zip(rs.names, rs.traj_index.tolist())):
         tr = traces.get((name, b))
@@ -80,6 +85,8 @@ def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> d
         isaac_z = np.asarray(tr.object_z)
         k = min(len(z), len(isaac_z))
         rms.append(float(np.sqrt(np.mean((z[:k] - isaac_z[:k]) ** 2))))
+        off = np.abs(z[:k] - isaac_z[:k]) > DIVERGENCE_M
+        parted.append(int(np.argmax(off)) if off.any() else k)
         settled.append(float(abs(res["settled_pos"][i, 2] - tr.settled_z)))
         reproduced.append(bool(res["success"][i]))
     if not rms:
@@ -93,6 +100,10 @@ def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> d
                          "share_within_2cm_on_reproduced": float(np.mean(rms_a[rep] <= 0.02)) if rep.any() else None},
         "settled_abs_err_m": {"median": float(np.median(set_a)), "p90": float(np.quantile(set_a, 0.9)),
                               "share_within_2mm": float(np.mean(set_a <= 0.002))},
+        "first_frame_off_by_1cm": {
+            label: ({"quartiles": [float(q) for q in np.percentile(np.array(parted)[m], [25, 50, 75])],
+                     "episodes": int(m.sum())} if m.any() else None)
+            for label, m in (("reproduced", rep), ("missed", ~rep))},
     }
 
 
@@ -175,6 +186,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"on {t['episodes']} Isaac successes: reproduced {t['reproduced']:.1%}; height RMS median "
               f"{t['height_rms_m']['median'] * 100:.2f} cm; settled |dz| median "
               f"{t['settled_abs_err_m']['median'] * 1000:.2f} mm (within 2 mm: {t['settled_abs_err_m']['share_within_2mm']:.1%})")
+        for label, f in t["first_frame_off_by_1cm"].items():
+            if f is not None:
+                print(f"  {label} ({f['episodes']}): height first > 1 cm off Isaac's at frame "
+                      f"{f['quartiles'][1]:.0f} (quartiles {f['quartiles'][0]:.0f}–{f['quartiles'][2]:.0f})")
     if args.json_path:
         Path(args.json_path).write_text(json.dumps(report, indent=1))
     return 0

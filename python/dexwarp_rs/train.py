@@ -30,6 +30,7 @@ import logging
 import math
 import os
 import random
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +56,8 @@ __all__ = [
     "EmbeddingCache",
     "Trainer",
     "load_checkpoint",
+    "export_model",
+    "locate_hand",
     "register",
 ]
 
@@ -62,6 +65,8 @@ log = logging.getLogger(__name__)
 
 CHECKPOINT_FORMAT = "dexwarp-checkpoint/1"
 CHECKPOINT_FILE = "checkpoint.pt"
+MODEL_FORMAT = "dexwarp-model/1"
+MODEL_FILE = "model.pt"
 ENCODER_RELPATH = Path("encoder/pointnet_encoder.pt")
 
 
@@ -164,12 +169,19 @@ def _read_episodes(path: Path, canonicalise: bool) -> tuple[np.ndarray, np.ndarr
 
 
 def load_training_data(
-    meshdata: str, trajectories: str, names: tuple[str, ...] = (), held_out: tuple[str, ...] = (), held_out_count: int = 0, canonicalise: bool = False
+    meshdata: str,
+    trajectories: str,
+    names: tuple[str, ...] = (),
+    held_out: tuple[str, ...] = (),
+    held_out_count: int = 0,
+    canonicalise: bool = False,
+    split_seed: int = -1,
 ) -> TrainingData:
     """Objects with both meshdata and a trajectory (or episode) file; empty paths = the built-in objects.
 
     `names` empty = every object with a trajectory file. `held_out` objects are loaded but not trained on;
-    without an explicit `held_out` or `names`, the last `held_out_count` names (sorted) are held out.
+    without an explicit `held_out` or `names`, `held_out_count` objects are held out: the last names (sorted)
+    when `split_seed` is -1, else a seeded random draw by object (`held_out_split`).
     """
     from . import objects
 
@@ -194,7 +206,7 @@ def load_training_data(
     elif held_out_count and not names:  # an explicit object list is used as given
         if held_out_count >= len(chosen):
             raise ValueError(f"train.held_out_count: {held_out_count} would leave no training object of {len(chosen)}")
-        held = tuple(sorted(chosen)[-held_out_count:])
+        held = held_out_split(chosen, held_out_count, split_seed)
     else:
         held = ()
     object_set = objects.from_graspm3(mesh_dir, chosen) if meshdata else objects.builtin(chosen)
@@ -203,6 +215,16 @@ def load_training_data(
         reset[name], scale[name], rot[name] = _read_episodes(files[name], canonicalise)
     train = tuple(n for n in chosen if n not in held)
     return TrainingData(object_set, reset, scale, rot, train, held, str(mesh_dir.resolve()), str(traj_dir.resolve()))
+
+
+def held_out_split(names: list[str] | tuple[str, ...], count: int, seed: int) -> tuple[str, ...]:
+    """`count` held-out objects of `names`: the last ones sorted (seed -1), else drawn by a seeded
+    permutation of the sorted names, so a split depends on the seed and the set of names only."""
+    ordered = sorted(names)
+    if seed < 0:
+        return tuple(ordered[len(ordered) - count :])
+    pick = np.random.default_rng(seed).permutation(len(ordered))[:count]
+    return tuple(ordered[i] for i in sorted(pick))
 
 
 def episode_schedule(train: tuple[str, ...], counts: dict[str, int], iteration: int, envs_per_object: int, rotate_every: int, pool: int) -> list[tuple[str, int]]:
@@ -271,7 +293,9 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: str | os.PathLike[str]) -> dict:
+def load_checkpoint(path: str | os.PathLike[str], allow_model: bool = False) -> dict:
+    """A training checkpoint; with `allow_model`, also an exported model (`export_model`: the same record
+    without optimiser and RNG states, enough to evaluate but not to resume)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
@@ -279,9 +303,51 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # several torch/pickle error types for a foreign or corrupt file
         raise ValueError(f"{path}: not a readable checkpoint: {e}") from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+    fmt = ckpt.get("format") if isinstance(ckpt, dict) else None
+    if fmt == MODEL_FORMAT and not allow_model:
+        raise ValueError(f"{path}: an exported model (no optimiser or RNG state) cannot be resumed; resume from the run's {CHECKPOINT_FILE}")
+    if fmt not in ((CHECKPOINT_FORMAT, MODEL_FORMAT) if allow_model else (CHECKPOINT_FORMAT,)):
         raise ValueError(f"{path}: not a dexwarp checkpoint (expected format {CHECKPOINT_FORMAT!r})")
     return ckpt
+
+
+# What an exported model keeps of a checkpoint: everything evaluation reads, no optimiser or RNG state.
+MODEL_KEYS = ("iteration", "policy", "lr", "config", "demo", "encoder", "split", "data", "hand", "hand_path", "profile", "world_size", "versions")
+# The run's files shipped next to an exported model.
+RUN_FILES = ("config.toml", "metrics.csv", "success.png", "train.log")
+
+
+def export_model(checkpoint: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> Path:
+    """Write `out_dir/model.pt` (the checkpoint's weights and records without optimiser and RNG states: a
+    third of the size) and copy the run's config, metrics, curve and log beside it."""
+    ckpt = load_checkpoint(checkpoint)
+    model = {k: ckpt[k] for k in MODEL_KEYS if k in ckpt}
+    model["format"] = MODEL_FORMAT
+    model["exported_from"] = {"checkpoint": Path(checkpoint).name, "iteration": int(ckpt["iteration"])}
+    out = Path(out_dir)
+    path = out / MODEL_FILE
+    atomic_torch_save(model, path)
+    run_dir = Path(checkpoint).resolve().parent
+    for name in RUN_FILES:
+        if (run_dir / name).is_file():
+            shutil.copyfile(run_dir / name, out / name)
+    return path
+
+
+def locate_hand(label: str) -> str | None:
+    """The hand URDF a label of paths.resolve_hand names ("official URDF (/path/x.urdf)"): that file when it
+    exists, else, for the built-in or the official hand, where that hand is on this machine (a checkout or
+    wheel elsewhere); None for a user's file that is gone."""
+    from . import paths
+
+    path = _label_path(label or "")
+    if path and Path(path).is_file():
+        return path
+    try:
+        here = paths.builtin_hand_urdf() if label.startswith("built-in hand") else paths.official_hand_urdf() if label.startswith("official URDF") else None
+    except FileNotFoundError:
+        here = None
+    return str(here) if here is not None and here.is_file() else None
 
 
 def _label_path(label: str) -> str:
@@ -292,9 +358,8 @@ def _label_path(label: str) -> str:
 
 
 def _demo_hand(demo: Any) -> str | None:
-    """The URDF a demo was verified with, when its label names a file that still exists."""
-    path = _label_path(getattr(demo, "hand", "") or "")
-    return path if path and Path(path).is_file() else None
+    """The URDF a demo was verified with, on this machine (`locate_hand`)."""
+    return locate_hand(getattr(demo, "hand", "") or "")
 
 
 def _numpy_state_to_plain(state: dict) -> dict:
@@ -355,7 +420,7 @@ class Trainer:
         self.out_dir = Path(tc.out_dir)
 
         # Data, demo, encoder: from the checkpoint's record when resuming.
-        self.data = load_training_data(tc.meshdata, tc.trajectories, tc.objects, tc.held_out, tc.held_out_count, tc.canonicalise)
+        self.data = load_training_data(tc.meshdata, tc.trajectories, tc.objects, tc.held_out, tc.held_out_count, tc.canonicalise, tc.split_seed)
         if resume is not None and list(resume["split"]["train"]) != list(self.data.train):
             raise ValueError(f"resume: the checkpoint trained on {resume['split']['train']}, the data now gives {list(self.data.train)}")
         self.demo = self._load_demo(resume)
@@ -412,13 +477,12 @@ class Trainer:
             from . import engine as engine_mod
 
             factory = engine_mod.make_engine
-        hand = self.cfg.train.hand or _demo_hand(self.demo)
-        self.hand_path, _ = paths.resolve_hand(hand)
+        demo_hand = _demo_hand(self.demo)
+        self.hand_path, _ = paths.resolve_hand(self.cfg.train.hand or demo_hand)
         self.profile = self.cfg.train.profile or getattr(self.demo, "profile", "") or "physical"
         engine, self.hand_label = factory(str(self.hand_path), {"profile": self.profile})
-        demo_hand = getattr(self.demo, "hand", "")
-        if demo_hand and _label_path(demo_hand) != _label_path(self.hand_label):
-            log.warning("the demo was verified with %s but training simulates %s", demo_hand, self.hand_label)
+        if getattr(self.demo, "hand", "") and (demo_hand is None or Path(demo_hand).resolve() != Path(self.hand_path).resolve()):
+            log.warning("the demo was verified with %s but training simulates %s", self.demo.hand, self.hand_label)
         self.object_ids = dict(zip(self.data.objects.names, self.data.objects.register(engine)))
         return engine
 
@@ -448,7 +512,7 @@ class Trainer:
         episodes = self._episodes(self.iteration)
         t0 = time.perf_counter()
         batch = engine_batch(self.data, self.object_ids, episodes, tc.mass, tc.friction)
-        obs = self.engine.observe(batch)
+        obs = self.engine.observe(batch, num_threads=tc.num_threads or None)
         t1 = time.perf_counter()
         pose = torch.as_tensor(pose_observation(obs["palm_pose0"], obs["obj_pose0"]), dtype=torch.get_default_dtype()).to(self.device)
         emb = self.embed(episodes).to(self.device, pose.dtype)
@@ -456,7 +520,7 @@ class Trainer:
         t2 = time.perf_counter()
         settled = np.asarray(obs["obj_pose0"], dtype=np.float64)[:, :3]
         plans, lengths = warp_plans(self.demo, sample.action.double().cpu().numpy(), settled, batch["reset_command"])
-        result = self.engine.rollout(dict(batch, plans=plans, lengths=lengths))
+        result = self.engine.rollout(dict(batch, plans=plans, lengths=lengths), num_threads=tc.num_threads or None)
         reward = episode_reward(result, tc.reward)
         t3 = time.perf_counter()
         metrics = self.ppo.update(RolloutBatch.from_sample(pose, emb, sample, torch.as_tensor(reward, dtype=pose.dtype).to(self.device)))
@@ -666,6 +730,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--lr", type=float, help="set the learning rate now (e.g. on resume: the rate the controller settled on)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_train)
+
+    e = subparsers.add_parser(
+        "export-model",
+        help="write a run's checkpoint as a model to ship (weights, config, log; no optimiser state)",
+        description="Write OUT/model.pt from a training checkpoint (without optimiser and RNG states) and copy the run's "
+        "config.toml, metrics.csv, success.png and train.log beside it. `dexwarp eval --checkpoint OUT/model.pt` evaluates it.",
+    )
+    e.add_argument("checkpoint", metavar="CHECKPOINT", help="a run's checkpoint.pt")
+    e.add_argument("out", metavar="OUT", help="folder to write (created)")
+    e.set_defaults(func=_run_export)
+
+
+def _run_export(args: argparse.Namespace) -> int:
+    path = export_model(args.checkpoint, args.out)
+    print(f"wrote {path} ({path.stat().st_size / 2**20:.1f} MiB)")
+    return 0
 
 
 def _cli_config(args: argparse.Namespace, resume: dict | None) -> RunConfig:

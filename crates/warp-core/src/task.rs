@@ -7,11 +7,13 @@
 //!
 //! **Profiles.** One engine, two readings of the challenge:
 //! - `physical` (default): friction on every object piece, inertia consistent with the mass, no wrist
-//!   angle limits (the warp keeps Euler continuity, `method.md` §2, so plans may leave ±π).
+//!   angle limits (the warp keeps Euler continuity, `method.md` §2, so plans may leave ±π), finger
+//!   armature [`FINGER_ARMATURE_PHYSICAL`] (Isaac's fingers have none).
 //! - `challenge`: Isaac Gym's quirks, each a named bool in [`Quirks`] (friction on the first convex piece
 //!   only, the density-1000 inertia kept when the mass is set, the virtual revolute joints limited to ±π).
 //!
-//! A profile only chooses the defaults of [`Quirks`]; every quirk can still be overridden by name.
+//! A profile chooses the defaults of [`Quirks`] and of the finger armature; every one can still be
+//! overridden by name.
 //!
 //! **Overrides** ([`TaskConfig::from_json`]): a JSON object such as
 //! `{"profile": "challenge", "contact": {"natural_frequency": 300}}` is merged over the profile's
@@ -30,6 +32,15 @@ use crate::hand::{Drive, HandOptions};
 /// it 0.5 %, at unchanged replay success (815 labelled trajectories). rapier-notes R8 recommends the same
 /// 0.01 on the wrist hinges of the MuJoCo cross-check.
 pub const WRIST_ARMATURE: f64 = 0.01;
+
+/// Armature (kg·m²) of the finger joints in the `physical` profile (ours; Isaac and the `challenge` profile
+/// use 0). A geared finger servo reflects rotor inertia × ratio² onto its joint, of this order (inference;
+/// the O6's motor data are not public), and rapier-notes R8 puts the same 0.001 on the MuJoCo fingers. It
+/// matters for contacts: rapier's contact spring and push-back capacity scale with the effective mass, and a
+/// bare 1.4–12 g finger link lets a 500 N·m drive push its finger ~1 cm into the object (the demos close
+/// the fingers inside it). With it the squeeze test's finger pads sink 0.6 mm instead of 9 mm
+/// (`tests/engine_contact.rs`) and more GraspM3 replays hold their object (README, "physical" column).
+pub const FINGER_ARMATURE_PHYSICAL: f64 = 0.001;
 
 /// The two readings of the challenge's physics (module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -446,6 +457,10 @@ impl TaskConfig {
             hand: HandConfig::default(),
             hand_model: HandOptions {
                 wrist_drive: Drive { armature: WRIST_ARMATURE, ..HandOptions::default().wrist_drive },
+                finger_drive: Drive {
+                    armature: if profile == Profile::Physical { FINGER_ARMATURE_PHYSICAL } else { 0.0 },
+                    ..HandOptions::default().finger_drive
+                },
                 ..HandOptions::default()
             },
             contact: ContactConfig::default(),
@@ -606,6 +621,20 @@ mod tests {
         let c = TaskConfig::from_json("{}").unwrap();
         assert_eq!(c, TaskConfig::default());
         assert!(!c.quirks.friction_first_piece_only && !c.quirks.keep_density_inertia);
+    }
+
+    #[test]
+    fn profile_sets_the_finger_armature_and_a_field_overrides_it() {
+        let physical = TaskConfig::from_json("{}").unwrap();
+        assert_eq!(physical.hand_model.finger_drive.armature, FINGER_ARMATURE_PHYSICAL);
+        let challenge = TaskConfig::from_json(r#"{"profile": "challenge"}"#).unwrap();
+        assert_eq!(challenge.hand_model.finger_drive.armature, 0.0); // Isaac's `use_physx_armature` with 0
+        // the wrist, the gains and the limits are the same in both
+        assert_eq!(challenge.hand_model.wrist_drive, physical.hand_model.wrist_drive);
+        assert_eq!(challenge.hand_model.finger_drive.stiffness, physical.hand_model.finger_drive.stiffness);
+        let c = TaskConfig::from_json(r#"{"hand_model": {"finger_drive": {"armature": 0.0}}}"#).unwrap();
+        assert_eq!(c.hand_model.finger_drive.armature, 0.0);
+        assert_eq!(c.hand_model.finger_drive.max_force, physical.hand_model.finger_drive.max_force);
     }
 
     #[test]

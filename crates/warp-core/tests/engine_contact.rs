@@ -6,9 +6,12 @@
 //! under gravity. The box must be held by friction alone and the pads must not sink into it by more than
 //! 1 mm. The scene uses exactly the integration parameters of an engine scene.
 //!
-//! The pads weigh 1 kg, i.e. they are close to kinematic: rapier's contact spring scales with the pair's
-//! effective mass (here ≈ the box's 20 g). Light pads (5 g, a bare finger link) make the pair ~5× lighter
-//! and the contact ~5× softer; [`light_pads_sink_deeper`] records that number instead of hiding it.
+//! Rapier's contact spring and push-back capacity scale with the pair's effective mass, so the pads are
+//! built as the hand's fingers are simulated: a 5 g link (a bare O6 finger link) plus its drive's armature,
+//! reflected to the fingertip (armature / lever², [`FINGER_LEVER`]). In the `physical` profile
+//! (finger armature 0.001 kg·m², `task::FINGER_ARMATURE_PHYSICAL`) that passes the 1 mm bar; the `challenge`
+//! profile keeps Isaac's bare links (armature 0) and [`bare_finger_links_sink_deeper`] records how far
+//! they sink instead of hiding it. 1 kg pads (near-kinematic) bound the box side alone.
 
 mod engine_common;
 
@@ -24,6 +27,14 @@ const BOX_MASS: f32 = 0.02;
 const PAD_MASS: f32 = 1.0;
 /// A bare O6 finger link (o6-hand.md: 1.4–12 g).
 const LIGHT_PAD_MASS: f32 = 0.005;
+/// Distance from a finger's MCP joint to its tip, m (o6-hand.md: proximal 3.7 cm + distal ≈ 3.3 cm): the
+/// longest lever, i.e. the lightest reflected armature a fingertip contact sees.
+const FINGER_LEVER: f64 = 0.07;
+
+/// The linear armature of a pad that stands for a finger driven with `config`'s finger drive, kg.
+fn finger_pad_armature(config: &TaskConfig) -> f32 {
+    (config.hand_model.finger_drive.armature / (FINGER_LEVER * FINGER_LEVER)) as f32
+}
 const PAD_HALF: [f32; 3] = [0.005, 0.015, 0.015];
 
 struct Squeeze {
@@ -36,7 +47,7 @@ struct Squeeze {
     moved: f64,
 }
 
-fn squeeze(template: &SceneTemplate, force: f32, pad_mass: f32, seconds: f32) -> Squeeze {
+fn squeeze(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armature: f32, seconds: f32) -> Squeeze {
     let params = *template.integration_parameters();
     let mut w = PhysicsWorld::new();
     w.gravity = Vector::new(0.0, 0.0, -9.81);
@@ -61,7 +72,10 @@ fn squeeze(template: &SceneTemplate, force: f32, pad_mass: f32, seconds: f32) ->
             .set_motor(JointAxis::LinX, -side * 0.05, 0.0, 1.0e4, 20.0)
             .motor_max_force(JointAxis::LinX, force)
             .build();
-        w.multibody_joints.insert(root, pad, joint, true).unwrap();
+        let link = w.multibody_joints.insert(root, pad, joint, true).unwrap();
+        let (mb, id) = w.multibody_joints.get_mut(link).unwrap();
+        let dof = mb.link(id).unwrap().assembly_id(); // not 0: the fixed root may keep 6 locked DoFs
+        mb.armature_mut()[dof] = pad_armature;
         pads.push(pad_collider);
     }
     let steps = (seconds / params.dt).round() as usize;
@@ -89,13 +103,18 @@ fn squeeze(template: &SceneTemplate, force: f32, pad_mass: f32, seconds: f32) ->
 }
 
 #[test]
-fn squeezed_20g_box_is_held_and_pads_sink_at_most_1mm() {
+fn squeezed_20g_box_is_held_and_finger_pads_sink_at_most_1mm() {
+    // The physical profile (the default): 5 g finger pads with the profile's finger armature, and 1 kg pads.
     let e = engine_common::engine("{}");
+    let armature = finger_pad_armature(e.config());
+    assert!(armature > 0.0, "the physical profile's fingers carry armature");
     for force in [2.0, 10.0] {
-        let s = squeeze(e.template(), force, PAD_MASS, 1.0);
-        println!("squeeze {force:>4} N: pad penetration {:.4} mm, box slip over 0.5 s {:.4} mm", s.penetration * 1e3, s.slip * 1e3);
-        assert!(s.penetration <= 1e-3, "{force} N squeeze: pads sink {:.3} mm into the box (limit 1 mm)", s.penetration * 1e3);
-        assert!(s.slip.abs() < 1e-4, "{force} N squeeze: the box slid {:.3} mm in 0.5 s (friction 20 must hold 0.2 N)", s.slip * 1e3);
+        for (what, mass, arm) in [("finger pads", LIGHT_PAD_MASS, armature), ("1 kg pads", PAD_MASS, 0.0)] {
+            let s = squeeze(e.template(), force, mass, arm, 1.0);
+            println!("squeeze {force:>4} N, {what}: penetration {:.4} mm, box slip over 0.5 s {:.4} mm", s.penetration * 1e3, s.slip * 1e3);
+            assert!(s.penetration <= 1e-3, "{force} N squeeze, {what}: pads sink {:.3} mm into the box (limit 1 mm)", s.penetration * 1e3);
+            assert!(s.slip.abs() < 1e-4, "{force} N squeeze, {what}: the box slid {:.3} mm in 0.5 s (friction 20 must hold 0.2 N)", s.slip * 1e3);
+        }
     }
 }
 
@@ -114,11 +133,11 @@ fn squeezes_beyond_the_contact_force_capacity_push_through() {
     let m_eff = 1.0 / (1.0 / BOX_MASS + 1.0 / PAD_MASS);
     let cap = contact_force_capacity(e.template(), m_eff);
     println!("contact force capacity for the 20 g box and 1 kg pads: {cap:.1} N");
-    let below = squeeze(e.template(), 0.5 * cap, PAD_MASS, 1.0);
+    let below = squeeze(e.template(), 0.5 * cap, PAD_MASS, 0.0, 1.0);
     assert!(below.penetration < 2e-3 && below.slip.abs() < 1e-4, "{:.2} mm at half the capacity", below.penetration * 1e3);
     // At twice the capacity the contact cannot push back: the pads sink far past the 1 mm mark or the box
     // is squeezed out of the grip.
-    let above = squeeze(e.template(), 2.0 * cap, PAD_MASS, 1.0);
+    let above = squeeze(e.template(), 2.0 * cap, PAD_MASS, 0.0, 1.0);
     println!(
         "at {:.1} N: penetration {:.2} mm; at {:.1} N: penetration {:.2} mm, box moved {:.3} m",
         0.5 * cap, below.penetration * 1e3, 2.0 * cap, above.penetration * 1e3, above.moved
@@ -135,20 +154,26 @@ fn rapier_default_contacts_are_softer_than_ours() {
     soft.contact.damping_ratio = 10.0;
     let soft = warp_core::rollout::Engine::from_urdf(engine_common::hand_urdf(), soft).unwrap();
     let ours = engine_common::engine("{}");
-    let s_soft = squeeze(soft.template(), 10.0, PAD_MASS, 1.0);
-    let s_ours = squeeze(ours.template(), 10.0, PAD_MASS, 1.0);
+    let s_soft = squeeze(soft.template(), 10.0, PAD_MASS, 0.0, 1.0);
+    let s_ours = squeeze(ours.template(), 10.0, PAD_MASS, 0.0, 1.0);
     println!("10 N: rapier defaults {:.3} mm, ours {:.3} mm", s_soft.penetration * 1e3, s_ours.penetration * 1e3);
     assert!(s_soft.penetration > 2.0 * s_ours.penetration);
 }
 
 #[test]
-fn light_pads_sink_deeper() {
-    // The same squeeze with 5 g pads: the contact pair is ~5× lighter, so rapier's mass-scaled contact
-    // spring is ~5× softer. Recorded, and bounded so a regression shows.
-    let e = engine_common::engine("{}");
-    let heavy = squeeze(e.template(), 10.0, PAD_MASS, 1.0);
-    let light = squeeze(e.template(), 10.0, LIGHT_PAD_MASS, 1.0);
-    println!("10 N: 1 kg pads {:.3} mm, 5 g pads {:.3} mm", heavy.penetration * 1e3, light.penetration * 1e3);
-    assert!(light.penetration > heavy.penetration);
-    assert!(light.penetration < 2e-2, "5 g pads sink {:.2} mm", light.penetration * 1e3);
+fn bare_finger_links_sink_deeper() {
+    // The challenge profile keeps Isaac's armature 0: the pads are bare 5 g links, the contact pair is ~5×
+    // lighter than with 1 kg pads, and rapier's mass-scaled contact is softer and weaker. Recorded, and
+    // bounded so a regression shows.
+    let e = engine_common::engine(r#"{"profile": "challenge"}"#);
+    assert_eq!(finger_pad_armature(e.config()), 0.0);
+    let heavy = squeeze(e.template(), 10.0, PAD_MASS, 0.0, 1.0);
+    let bare = squeeze(e.template(), 10.0, LIGHT_PAD_MASS, 0.0, 1.0);
+    let physical = engine_common::engine("{}");
+    let armed = squeeze(physical.template(), 10.0, LIGHT_PAD_MASS, finger_pad_armature(physical.config()), 1.0);
+    println!("10 N: 1 kg pads {:.3} mm, bare 5 g pads {:.3} mm, 5 g pads with the physical armature {:.3} mm", heavy.penetration * 1e3, bare.penetration * 1e3, armed.penetration * 1e3);
+    assert!(bare.penetration > heavy.penetration && bare.penetration > armed.penetration);
+    assert!(bare.penetration < 2e-2, "5 g pads sink {:.2} mm", bare.penetration * 1e3);
 }
+
+
