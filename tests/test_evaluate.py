@@ -169,3 +169,25 @@ def test_exported_model_evaluates_like_its_checkpoint_and_cannot_be_resumed(chec
         reports.append(json.loads(out.read_text()))
     for key in ("easy", "no_warp_baseline", "per_object"):
         assert reports[0][key] == reports[1][key]
+
+
+def test_shipped_graspm3_model_is_complete():
+    from dexwarp_rs.train import MODEL_FORMAT
+
+    folder = Path(__file__).resolve().parents[1] / "models" / "graspm3-sample"
+    model = folder / "model.pt"
+    assert model.stat().st_size <= 25e6  # the limit
+    shipped = load_checkpoint(model, allow_model=True)
+    assert shipped["format"] == MODEL_FORMAT and "ppo" not in shipped
+    split = shipped["split"]
+    assert len(split["held_out"]) >= 10 and not set(split["held_out"]) & set(split["train"])
+    cfg = RunConfig.from_dict(shipped["config"])
+    policy = WarpPolicy(cfg.policy, shipped["encoder"]["latent_dim"])
+    policy.load_state_dict(shipped["policy"])  # the weights match the recorded architecture
+    for name in ("config.toml", "metrics.csv", "success.png", "train.log", "demo.json"):
+        assert (folder / name).is_file(), name
+    report = json.loads((folder / "eval" / "eval.json").read_text())
+    assert report["iteration"] == shipped["iteration"]
+    for track in ("easy", "hard"):
+        assert set(report[track]["by_split"]) == {"train", "held_out"}
+        assert set(report["no_warp_baseline"][track]) >= {"episodes", "success_rate", "held_rate"}

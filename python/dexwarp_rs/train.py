@@ -340,7 +340,8 @@ def locate_hand(label: str) -> str | None:
     wheel elsewhere); None for a user's file that is gone."""
     from . import paths
 
-    path = _label_path(label or "")
+    label = label or ""
+    path = _label_path(label)
     if path and Path(path).is_file():
         return path
     try:
