@@ -18,7 +18,6 @@ from dexwarp_rs.train import (
     episode_reward,
     episode_schedule,
     load_checkpoint,
-    _demo_hand,
     held_out_split,
     load_training_data,
 )
@@ -61,14 +60,10 @@ def test_held_out_split_is_seeded_by_object():
 
 
 def test_demo_hand_is_found_on_another_machine():
-    class D:
-        hand = "built-in hand (/elsewhere/assets/hand/o6_builtin.urdf)"
-
-    assert Path(_demo_hand(D())) == paths.builtin_hand_urdf()
-    D.hand = f"user URDF ({paths.builtin_hand_urdf()})"  # a file that exists is used as named
-    assert Path(_demo_hand(D())) == paths.builtin_hand_urdf()
-    D.hand = "user URDF (/elsewhere/my_hand.urdf)"  # a user's file that is gone: no guess
-    assert _demo_hand(D()) is None
+    assert Path(paths.locate_hand("built-in hand (/elsewhere/assets/hand/o6_builtin.urdf)")) == paths.builtin_hand_urdf()
+    # a file that exists is used as named
+    assert Path(paths.locate_hand(f"user URDF ({paths.builtin_hand_urdf()})")) == paths.builtin_hand_urdf()
+    assert paths.locate_hand("user URDF (/elsewhere/my_hand.urdf)") is None  # a user's file that is gone: no guess
 
 
 def test_episode_reward_kinds_and_divergence():

@@ -35,7 +35,7 @@ import torch
 from .config import EvalConfig, RunConfig
 from .encoder import load_encoder
 from .policy import WarpPolicy, pose_observation
-from .train import ENCODER_RELPATH, EmbeddingCache, TrainingData, demo_from_record, engine_batch, load_checkpoint, load_training_data, locate_hand, warp_plans
+from .train import EmbeddingCache, TrainingData, demo_from_record, engine_batch, load_checkpoint, load_training_data, warp_plans
 
 __all__ = ["TRACKS", "track_physics", "evaluate", "summarise", "register"]
 
@@ -207,13 +207,13 @@ def _encoder_path(recorded: str) -> str:
         return recorded
     from . import paths
 
-    return str(paths.assets_dir() / ENCODER_RELPATH)
+    return str(paths.builtin_encoder())
 
 
 def _run_eval(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from . import engine as engine_mod
+    from . import engine as engine_mod, paths
 
     ckpt = load_checkpoint(args.checkpoint, allow_model=True)
     cfg = RunConfig.from_dict(ckpt["config"], source=f"checkpoint {args.checkpoint}")
@@ -229,7 +229,7 @@ def _run_eval(args: argparse.Namespace) -> int:
     policy = WarpPolicy(cfg.policy, encoder.latent_dim)
     policy.load_state_dict(ckpt["policy"])
     # The hand the policy was trained with (recorded in the checkpoint) unless --hand says otherwise.
-    hand = args.hand or locate_hand(ckpt.get("hand", ""))
+    hand = args.hand or paths.locate_hand(ckpt.get("hand", ""))
     if hand is None:
         raise FileNotFoundError(f"{args.checkpoint} was trained with {ckpt.get('hand')!r}, which is not on this machine: pass --hand")
     engine, hand_label = engine_mod.make_engine(hand, {"profile": ckpt.get("profile") or "physical"})

@@ -26,6 +26,7 @@ _PACKAGE_DIR = Path(__file__).resolve().parent
 # Relative locations inside the data folder (/work/shared/data/README.md) and the assets folder.
 OFFICIAL_HAND_RELPATH = Path("linkerhand_o6/right/linkerhand_o6_right6d.urdf")
 BUILTIN_HAND_RELPATH = Path("hand/o6_builtin.urdf")
+BUILTIN_ENCODER_RELPATH = Path("encoder/pointnet_encoder.pt")
 
 
 def _env_dir(var: str) -> Path | None:
@@ -111,6 +112,11 @@ def builtin_hand_urdf() -> Path:
     return assets_dir() / BUILTIN_HAND_RELPATH
 
 
+def builtin_encoder() -> Path:
+    """The encoder weights the project trained and ships, ``assets/encoder/pointnet_encoder.pt``."""
+    return assets_dir() / BUILTIN_ENCODER_RELPATH
+
+
 def resolve_hand(path: str | os.PathLike[str] | None = None) -> tuple[Path, str]:
     """The hand URDF to simulate and a label saying which one it is.
 
@@ -139,6 +145,18 @@ def resolve_hand(path: str | os.PathLike[str] | None = None) -> tuple[Path, str]
             return builtin, f"built-in hand ({builtin})"
         looked.append(str(builtin))
     raise FileNotFoundError("no hand URDF found; looked for " + ", ".join(looked) + "; pass one explicitly")
+
+
+def locate_hand(label: str) -> str | None:
+    """The hand URDF a label of ``resolve_hand`` names ("official URDF (/path/x.urdf)"): that file when it
+    exists, else, for the built-in or the official hand, where that hand is on this machine (a checkout or
+    wheel elsewhere); None for a user's file that is gone."""
+    label = label or ""
+    path = label[label.rindex("(") + 1 : -1] if label.endswith(")") and "(" in label else label
+    if path and Path(path).is_file():
+        return path
+    here = _builtin_or_none() if label.startswith("built-in hand") else official_hand_urdf() if label.startswith("official URDF") else None
+    return str(here) if here is not None else None
 
 
 def _builtin_or_none() -> Path | None:

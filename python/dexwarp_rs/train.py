@@ -57,7 +57,6 @@ __all__ = [
     "Trainer",
     "load_checkpoint",
     "export_model",
-    "locate_hand",
     "register",
 ]
 
@@ -67,7 +66,6 @@ CHECKPOINT_FORMAT = "dexwarp-checkpoint/1"
 CHECKPOINT_FILE = "checkpoint.pt"
 MODEL_FORMAT = "dexwarp-model/1"
 MODEL_FILE = "model.pt"
-ENCODER_RELPATH = Path("encoder/pointnet_encoder.pt")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -306,7 +304,7 @@ def load_checkpoint(path: str | os.PathLike[str], allow_model: bool = False) -> 
     fmt = ckpt.get("format") if isinstance(ckpt, dict) else None
     if fmt == MODEL_FORMAT and not allow_model:
         raise ValueError(f"{path}: an exported model (no optimiser or RNG state) cannot be resumed; resume from the run's {CHECKPOINT_FILE}")
-    if fmt not in ((CHECKPOINT_FORMAT, MODEL_FORMAT) if allow_model else (CHECKPOINT_FORMAT,)):
+    if fmt not in (CHECKPOINT_FORMAT, MODEL_FORMAT):
         raise ValueError(f"{path}: not a dexwarp checkpoint (expected format {CHECKPOINT_FORMAT!r})")
     return ckpt
 
@@ -332,35 +330,6 @@ def export_model(checkpoint: str | os.PathLike[str], out_dir: str | os.PathLike[
         if (run_dir / name).is_file():
             shutil.copyfile(run_dir / name, out / name)
     return path
-
-
-def locate_hand(label: str) -> str | None:
-    """The hand URDF a label of paths.resolve_hand names ("official URDF (/path/x.urdf)"): that file when it
-    exists, else, for the built-in or the official hand, where that hand is on this machine (a checkout or
-    wheel elsewhere); None for a user's file that is gone."""
-    from . import paths
-
-    label = label or ""
-    path = _label_path(label)
-    if path and Path(path).is_file():
-        return path
-    try:
-        here = paths.builtin_hand_urdf() if label.startswith("built-in hand") else paths.official_hand_urdf() if label.startswith("official URDF") else None
-    except FileNotFoundError:
-        here = None
-    return str(here) if here is not None and here.is_file() else None
-
-
-def _label_path(label: str) -> str:
-    """The file in a hand label of paths.resolve_hand ("official URDF (/path/x.urdf)") or the label itself."""
-    if label.endswith(")") and "(" in label:
-        return label[label.rindex("(") + 1 : -1]
-    return label
-
-
-def _demo_hand(demo: Any) -> str | None:
-    """The URDF a demo was verified with, on this machine (`locate_hand`)."""
-    return locate_hand(getattr(demo, "hand", "") or "")
 
 
 def _numpy_state_to_plain(state: dict) -> dict:
@@ -460,7 +429,7 @@ class Trainer:
         elif resume is not None:
             path = resume["encoder"]["path"]
         else:
-            path = paths.assets_dir() / ENCODER_RELPATH
+            path = paths.builtin_encoder()
         enc = load_encoder(path)
         if resume is not None and enc.identity != resume["encoder"]["identity"]:
             raise ValueError(f"encoder {path} is not the one the checkpoint was trained with (identity {enc.identity[:12]} vs {resume['encoder']['identity'][:12]})")
@@ -478,7 +447,7 @@ class Trainer:
             from . import engine as engine_mod
 
             factory = engine_mod.make_engine
-        demo_hand = _demo_hand(self.demo)
+        demo_hand = paths.locate_hand(getattr(self.demo, "hand", ""))  # verified with it (method.md §1)
         self.hand_path, _ = paths.resolve_hand(self.cfg.train.hand or demo_hand)
         self.profile = self.cfg.train.profile or getattr(self.demo, "profile", "") or "physical"
         engine, self.hand_label = factory(str(self.hand_path), {"profile": self.profile})
