@@ -3,7 +3,8 @@
 Replays every `stride`-th Isaac-labelled GraspM3 trajectory (canonicalised like Isaac's filter) for each config
 and prints the per-trajectory agreement, the share of Isaac's known successes reproduced, the success rate, and
 how far the driven finger joints stay from their targets while the object is held (mean |target − q| over plan
-frames 36–55, median over the episodes that succeed here; Isaac's stay ≈0.11 rad short, fidelity notes).
+frames 36–55, median over the episodes that succeed here; Isaac's stay ≈0.11 rad short, fidelity notes) and the
+hand–object normal force over the same frames (median over those episodes, from `trace_contact`).
 
     python benchmarks/fidelity_sweep.py '[{}, {"solver": {"substeps": 8}}]' --stride 3
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections import Counter
 
 import numpy as np
 
@@ -50,7 +52,11 @@ def main() -> None:
               f"isaac_successes_reproduced={conf['isaac_successes_reproduced']:.3f} "
               f"success={conf['dexwarp_success_rate_on_labelled']:.3f} "
               f"finger_gap_rad={np.nanmedian(gap[ok]) if ok.any() else float('nan'):.4f} "
+              f"hold_force_N={np.nanmedian(res['trace_contact'][ok][:, HOLD_FRAMES, 0]) if ok.any() else float('nan'):.0f} "
               f"diverged={int(np.sum(res['status'] != 0))} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        reasons = Counter(r.split(":")[0] for r, s in zip(res["status_reason"], res["status"]) if s != 0)
+        if reasons:
+            print("  diverged because: " + "; ".join(f"{n}× {r}" for r, n in reasons.most_common(3)), flush=True)
 
 
 HOLD_FRAMES = slice(36, 56)  # plan frames with the fingers closed and the object lifting (t_l ≈ 34, task-spec §7)

@@ -102,6 +102,25 @@ def test_shipped_demo_lifts_and_holds_its_object_on_the_builtin_hand():
     np.testing.assert_allclose(out["settled_pos"], d.object_pos, atol=1e-9)
 
 
+def test_contact_trace_is_zero_before_the_grasp_and_carries_the_object_while_held():
+    d = demo.load()
+    eng, _ = engine.make_engine(str(shapes_hand()), {"profile": d.profile or "physical"})
+    objs = objects.builtin([d.object])
+    (oid,) = objs.register(eng)
+    seq = np.vstack([d.reset_command, d.actions])[None]
+    b = engine.Batch.replay([oid], seq, [d.scale], d.rotation[None], 0.02, 20.0)
+    res = eng.rollout(b.as_dict(), record=np.array([True]))
+    assert res["held"][0]
+    force, depth = res["trace_contact"][0, :, 0], res["trace_contact"][0, :, 1]
+    assert np.all(np.isfinite(force)) and np.all(force >= 0) and np.all(depth >= 0)
+    # the hand starts away from the object (the demo's reset pose)
+    assert force[0] == 0 and depth[0] == 0
+    # held in the air, the contacts alone carry the weight: |Σf| = m·g and every contact force lies in its
+    # friction cone, |f| ≤ sqrt(1 + μ²)·f_n, so Σ f_n ≥ m·g / sqrt(1 + μ²)
+    held = slice(len(force) - 5, len(force))
+    assert np.all(force[held] >= 0.02 * 9.81 / np.sqrt(1 + 20.0**2)), force[held]
+
+
 def shapes_hand():
     from dexwarp_rs import paths
 
@@ -176,3 +195,9 @@ def test_trace_fidelity_against_isaac_height_traces():
     assert t["settled_abs_err_m"]["share_within_2mm"] == 1.0
     assert t["first_frame_off_by_1cm"]["reproduced"] == {"quartiles": [70.0, 70.0, 70.0], "episodes": 1}
     assert t["first_frame_off_by_1cm"]["missed"]["quartiles"] == [float(first_off)] * 3 and 35 < first_off < 40
+    assert t["height_rms_m"]["diverged"] == 0
+    # a diverged episode (NaN from frame 20 on) parts from Isaac there and stays out of the RMS statistics
+    pose[1, 20:, 2] = np.nan
+    t = replay.trace_fidelity(rs, res, traces)
+    assert t["first_frame_off_by_1cm"]["missed"]["quartiles"] == [20.0] * 3
+    assert t["height_rms_m"]["diverged"] == 1 and t["height_rms_m"]["median"] == pytest.approx(0.001)

@@ -69,6 +69,7 @@ def test_rollout_result_keys_shapes_and_dtypes(engine):
         "palm_pose0": ((n, 7), np.float64), "obj_pose0": ((n, 7), np.float64), "steps": ((n,), np.int64),
         "status": ((n,), np.uint8), "trace_index": ((2,), np.int64), "trace_palm_pose": ((2, 6, 7), np.float64),
         "trace_obj_pose": ((2, 6, 7), np.float64), "trace_joint_pos": ((2, 6, 17), np.float64),
+        "trace_contact": ((2, 6, 2), np.float64),
     }
     assert set(res) == set(expect) | {"status_reason"}
     for key, (shape, dtype) in expect.items():
@@ -165,11 +166,10 @@ def test_default_task_config_lists_every_section_and_profiles_differ():
     assert phys["timing"] == {"physics_dt": 1 / 120, "steps_per_control": 6, "steps_before_object": 2, "warmup_steps": 120}
     assert phys["object"]["default_mass"] == 0.02 and phys["object"]["default_friction"] == 20.0
     assert not phys["quirks"]["friction_first_piece_only"] and chal["quirks"]["friction_first_piece_only"]
-    assert {k for k in phys if phys[k] != chal[k]} == {"profile", "quirks", "hand_model"}
-    # hand_model differs only in the finger armature (physical: a servo's reflected inertia; Isaac: 0)
-    assert phys["hand_model"]["finger_drive"]["armature"] > 0 == chal["hand_model"]["finger_drive"]["armature"]
-    assert {**phys["hand_model"]["finger_drive"], "armature": 0.0} == chal["hand_model"]["finger_drive"]
-    assert {k: v for k, v in phys["hand_model"].items() if k != "finger_drive"} == {k: v for k, v in chal["hand_model"].items() if k != "finger_drive"}
+    # only the quirks differ; both arm the fingers (rapier needs it, task.rs FINGER_ARMATURE)
+    assert {k for k in phys if phys[k] != chal[k]} == {"profile", "quirks"}
+    assert phys["hand_model"]["finger_drive"]["armature"] > 0
+    assert phys["contact"]["friction_in_bias_pass"] and phys["contact"]["friction_model"] == "simplified"
     # The engine reports the effective configuration: defaults + overrides.
     e, _ = engine_mod.make_engine(None, {"profile": "challenge", "contact": {"natural_frequency": 200.0}})
     cfg = e.task_config()

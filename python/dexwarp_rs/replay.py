@@ -74,7 +74,8 @@ DIVERGENCE_M = 0.01  # a height trace "parts" from Isaac's where they differ by 
 def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> dict[str, Any]:
     """On Isaac's known successes: reproduced share, object-height RMS (frames 0..69), settled-height error, and
     where the height trace first parts from Isaac's by more than DIVERGENCE_M (frame index; the trace length when
-    it never does), for the reproduced and the missed ones."""
+    it never does), for the reproduced and the missed ones. A diverged episode's trace turns NaN where it
+    diverged: it parts there, and its RMS is left out of the RMS statistics (counted as ``diverged``)."""
     rms, settled, reproduced, parted = [], [], [], []
     rows = res["trace_index"].tolist()
     for i, (name, b) in enumerate(zip(rs.names, rs.traj_index.tolist())):
@@ -85,7 +86,7 @@ def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> d
         isaac_z = np.asarray(tr.object_z)
         k = min(len(z), len(isaac_z))
         rms.append(float(np.sqrt(np.mean((z[:k] - isaac_z[:k]) ** 2))))
-        off = np.abs(z[:k] - isaac_z[:k]) > DIVERGENCE_M
+        off = ~(np.abs(z[:k] - isaac_z[:k]) <= DIVERGENCE_M)  # NaN (diverged) counts as off
         parted.append(int(np.argmax(off)) if off.any() else k)
         settled.append(float(abs(res["settled_pos"][i, 2] - tr.settled_z)))
         reproduced.append(bool(res["success"][i]))
@@ -93,9 +94,11 @@ def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> d
         return {"episodes": 0}
     rep = np.array(reproduced)
     rms_a, set_a = np.array(rms), np.array(settled)
+    finite = np.isfinite(rms_a)
     return {
         "episodes": len(rms), "reproduced": float(rep.mean()),
-        "height_rms_m": {"median": float(np.median(rms_a)), "mean": float(rms_a.mean()),
+        "height_rms_m": {"median": float(np.median(rms_a[finite])), "mean": float(rms_a[finite].mean()),
+                         "diverged": int((~finite).sum()),
                          "median_on_reproduced": float(np.median(rms_a[rep])) if rep.any() else None,
                          "share_within_2cm_on_reproduced": float(np.mean(rms_a[rep] <= 0.02)) if rep.any() else None},
         "settled_abs_err_m": {"median": float(np.median(set_a)), "p90": float(np.quantile(set_a, 0.9)),
@@ -183,8 +186,12 @@ def run(args: argparse.Namespace) -> int:
               f"{c['dexwarp_success_isaac_failure']}, isaac-only {c['dexwarp_failure_isaac_success']})")
     if traces and report["isaac_success_traces"]["episodes"]:
         t = report["isaac_success_traces"]
+        h = t["height_rms_m"]
+        rep_rms = (f" (reproduced: {h['median_on_reproduced'] * 100:.2f} cm, {h['share_within_2cm_on_reproduced']:.0%} "
+                   f"within 2 cm)") if h["median_on_reproduced"] is not None else ""
+        left_out = f", {h['diverged']} diverged left out" if h["diverged"] else ""
         print(f"on {t['episodes']} Isaac successes: reproduced {t['reproduced']:.1%}; height RMS median "
-              f"{t['height_rms_m']['median'] * 100:.2f} cm; settled |dz| median "
+              f"{h['median'] * 100:.2f} cm{rep_rms}{left_out}; settled |dz| median "
               f"{t['settled_abs_err_m']['median'] * 1000:.2f} mm (within 2 mm: {t['settled_abs_err_m']['share_within_2mm']:.1%})")
         for label, f in t["first_frame_off_by_1cm"].items():
             if f is not None:

@@ -297,6 +297,7 @@ impl PyEngine {
             d.set_item("trace_palm_pose", array(py, &[r, t.steps, 7], t.palm_pose)?)?;
             d.set_item("trace_obj_pose", array(py, &[r, t.steps, 7], t.obj_pose)?)?;
             d.set_item("trace_joint_pos", array(py, &[r, t.steps, 17], t.joint_pos)?)?;
+            d.set_item("trace_contact", array(py, &[r, t.steps, 2], t.contact)?)?;
         }
         debug_assert!(results.iter().all(|r| r.status == Status::Ok || !r.status_reason.is_empty()));
         Ok(d)

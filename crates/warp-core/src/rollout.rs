@@ -71,6 +71,9 @@ pub struct Trace {
     pub obj_pose: Vec<[f64; 7]>,
     /// The 17 joint positions (Isaac order).
     pub joint_pos: Vec<[f64; NUM_JOINTS]>,
+    /// Hand–object contact after the step: total normal force (N), deepest penetration (m)
+    /// ([`Scene::hand_object_contact`]).
+    pub contact: Vec<[f64; 2]>,
 }
 
 /// What an episode did (docs/architecture.md "rollout result keys").
@@ -169,6 +172,8 @@ pub struct TraceBatch {
     pub obj_pose: Vec<f64>,
     /// R × S × 17.
     pub joint_pos: Vec<f64>,
+    /// R × S × 2: hand–object normal force (N), deepest penetration (m).
+    pub contact: Vec<f64>,
 }
 
 /// Stacks the traces of `results` (module docs of [`TraceBatch`]).
@@ -181,12 +186,13 @@ pub fn stack_traces(results: &[EpisodeResult]) -> TraceBatch {
         }
         out.extend(std::iter::repeat_n(f64::NAN, (steps - rows.len()) * W));
     }
-    let mut b = TraceBatch { index: Vec::new(), steps, palm_pose: Vec::new(), obj_pose: Vec::new(), joint_pos: Vec::new() };
+    let mut b = TraceBatch { index: Vec::new(), steps, palm_pose: Vec::new(), obj_pose: Vec::new(), joint_pos: Vec::new(), contact: Vec::new() };
     for (i, t) in traced {
         b.index.push(i);
         pad(&t.palm_pose, steps, &mut b.palm_pose);
         pad(&t.obj_pose, steps, &mut b.obj_pose);
         pad(&t.joint_pos, steps, &mut b.joint_pos);
+        pad(&t.contact, steps, &mut b.contact);
     }
     b
 }
@@ -360,6 +366,8 @@ impl Engine {
                 t.palm_pose.push(pose7(&scene.palm_pose()));
                 t.obj_pose.push(pose7(obj));
                 t.joint_pos.push(scene.joint_positions());
+                let (force, depth) = scene.hand_object_contact();
+                t.contact.push([force, depth]);
             }
         };
         record_row(&scene, &obj0, &mut trace);

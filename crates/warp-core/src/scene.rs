@@ -44,7 +44,7 @@ use rapier3d::prelude::*;
 use crate::error::{Error, Result};
 use crate::hand::{self, ColliderShape, HandModel, JointCommand, JointKind, NUM_COMMANDS, NUM_JOINTS, NUM_WRIST_COMMANDS};
 use crate::object::ObjectShape;
-use crate::task::{FrictionCombine, TaskConfig};
+use crate::task::{FrictionCombine, FrictionModelChoice, TaskConfig};
 
 // ------------------------------------------------------------------------------------------------
 // nalgebra f64 ↔ rapier (glam f32) at the boundary (rapier-notes §1)
@@ -220,6 +220,11 @@ impl SceneTemplate {
         params.normalized_prediction_distance = c.prediction_distance as f32;
         params.normalized_max_corrective_velocity = c.max_corrective_velocity as f32;
         params.max_ccd_substeps = 0;
+        params.friction_in_bias_pass = c.friction_in_bias_pass;
+        params.friction_model = match c.friction_model {
+            FrictionModelChoice::Simplified => FrictionModel::Simplified,
+            FrictionModelChoice::Coulomb => FrictionModel::Coulomb,
+        };
 
         Ok(SceneTemplate { config: config.clone(), hand, links, joints, palm_link, params })
     }
@@ -533,6 +538,31 @@ impl<'t> Scene<'t> {
 
     fn object_body(&self) -> RigidBodyHandle {
         self.object.as_ref().expect("the object is placed").0
+    }
+
+    /// Hand–object contact load after the last physics step: (total normal force in N = the solver's normal
+    /// impulses over the step divided by `dt`, deepest penetration in m ≥ 0). (0, 0) before the object
+    /// is placed or without contact. Read from rapier's solver manifolds (the clusters when clustering
+    /// applied), i.e. what the solver actually applied.
+    pub fn hand_object_contact(&self) -> (f64, f64) {
+        let Some((_, obj_colliders)) = &self.object else { return (0.0, 0.0) };
+        let dt = self.template.params.dt as f64;
+        let (mut impulse, mut depth) = (0.0f64, 0.0f64);
+        for &oc in obj_colliders {
+            for pair in self.world.contact_pairs_with(oc) {
+                let other = if pair.collider1 == oc { pair.collider2 } else { pair.collider1 };
+                if !self.hand_colliders.contains(&other) {
+                    continue;
+                }
+                impulse += pair.total_impulse_magnitude() as f64;
+                for m in pair.manifolds() {
+                    for p in &m.points {
+                        depth = depth.max(-p.dist as f64);
+                    }
+                }
+            }
+        }
+        (impulse / dt, depth)
     }
 
     /// Smallest distance between the object and any hand collider, up to `max` (returns `max` when all

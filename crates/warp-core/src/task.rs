@@ -7,13 +7,13 @@
 //!
 //! **Profiles.** One engine, two readings of the challenge:
 //! - `physical` (default): friction on every object piece, inertia consistent with the mass, no wrist
-//!   angle limits (the warp keeps Euler continuity, `method.md` §2, so plans may leave ±π), finger
-//!   armature [`FINGER_ARMATURE_PHYSICAL`] (Isaac's fingers have none).
+//!   angle limits (the warp keeps Euler continuity, `method.md` §2, so plans may leave ±π).
 //! - `challenge`: Isaac Gym's quirks, each a named bool in [`Quirks`] (friction on the first convex piece
 //!   only, the density-1000 inertia kept when the mass is set, the virtual revolute joints limited to ±π).
 //!
-//! A profile chooses the defaults of [`Quirks`] and of the finger armature; every one can still be
-//! overridden by name.
+//! A profile chooses the defaults of [`Quirks`]; every one can still be overridden by name. Both profiles
+//! share the rest, including what rapier needs that Isaac does not (finger armature [`FINGER_ARMATURE`],
+//! [`ContactConfig`], [`SolverConfig`]).
 //!
 //! **Overrides** ([`TaskConfig::from_json`]): a JSON object such as
 //! `{"profile": "challenge", "contact": {"natural_frequency": 300}}` is merged over the profile's
@@ -33,14 +33,15 @@ use crate::hand::{Drive, HandOptions};
 /// 0.01 on the wrist hinges of the MuJoCo cross-check.
 pub const WRIST_ARMATURE: f64 = 0.01;
 
-/// Armature (kg·m²) of the finger joints in the `physical` profile (ours; Isaac and the `challenge` profile
-/// use 0). A geared finger servo reflects rotor inertia × ratio² onto its joint, of this order (inference;
-/// the O6's motor data are not public), and rapier-notes R8 puts the same 0.001 on the MuJoCo fingers. It
-/// matters for contacts: rapier's contact spring and push-back capacity scale with the effective mass, and a
-/// bare 1.4–12 g finger link lets a 500 N·m drive push its finger ~1 cm into the object (the demos close
-/// the fingers inside it). With it the squeeze test's finger pads sink 0.6 mm instead of 9 mm
-/// (`tests/engine_contact.rs`) and more GraspM3 replays hold their object (README, "physical" column).
-pub const FINGER_ARMATURE_PHYSICAL: f64 = 0.001;
+/// Armature (kg·m²) of the finger joints, both profiles (ours; Isaac's fingers have none). A geared finger
+/// servo reflects rotor inertia × ratio² onto its joint, of this order (inference; the O6's motor data are
+/// not public), and rapier-notes R8 puts the same 0.001 on the MuJoCo fingers. Rapier needs it where PhysX
+/// does not: its contact spring and push-back capacity scale with the effective mass, so a bare 1.4–12 g
+/// finger link under a 500 N·m drive sinks ~1 cm into the object (squeeze test: 11 mm with bare pads, 0.6 mm
+/// with this, `tests/engine_contact.rs`), and with friction in the push-out pass
+/// ([`ContactConfig::friction_in_bias_pass`]) bare links chatter: 17 of 272 labelled GraspM3 replays
+/// (`challenge`, every 3rd) diverged with fingers above 2000 rad/s, 4 with this armature.
+pub const FINGER_ARMATURE: f64 = 0.001;
 
 /// The two readings of the challenge's physics (module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -242,15 +243,18 @@ pub enum FrictionCombine {
 /// at F_max = m_eff · v_max / (c · h) (c: the softness' CFM coefficient, h: the substep): ≈ 16 N for the
 /// 20 g box against heavy pads with these defaults, a few N against a bare finger link. Under the
 /// challenge's 500 N·m finger drives the fingers therefore sink ~1 cm into the object (as in MuJoCo,
-/// fidelity-notes.md), and the grasp holds by friction; stiffer or faster-correcting contacts instead let
-/// the kN-scale squeeze squirt the 20 g object out of the hand.
+/// fidelity-notes.md), and the grasp holds by friction (which must act in the push-out pass too,
+/// [`ContactConfig::friction_in_bias_pass`]); stiffer or faster-correcting contacts instead let the
+/// kN-scale squeeze squirt the 20 g object out of the hand.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ContactConfig {
     /// Natural frequency (Hz) of dynamic–dynamic contacts (hand–object). Squeeze test, 10 N on the 20 g
-    /// box: 0.60 mm with 1 kg pads, 9 mm with 5 g pads; rapier's default 30 Hz, ζ = 10: 9 mm with 1 kg pads.
-    /// 240 Hz halves the depth but dropped replay success (40 Isaac-lifted trajectories, challenge
-    /// profile) from 65 % to 50 %.
+    /// box: 0.60 mm with 1 kg pads, 11 mm with bare 5 g pads; rapier's default 30 Hz, ζ = 10: 9.5 mm with
+    /// 1 kg pads.
+    /// 240 Hz halves the depth but reproduces fewer of Isaac's replay successes (86.7 % vs 89.2 % of every
+    /// 3rd labelled GraspM3 replay, `challenge`, README sweep; before friction in the push-out pass: 50 % vs
+    /// 65 % on 40 Isaac-lifted ones).
     pub natural_frequency: f64,
     /// Damping ratio of dynamic–dynamic contacts.
     pub damping_ratio: f64,
@@ -269,8 +273,29 @@ pub struct ContactConfig {
     pub prediction_distance: f64,
     /// Cap on the penetration push-out velocity, m/s (rapier's default 3; Isaac's
     /// `max_depenetration_velocity` is 1000, §1). With 3 m/s squeezed objects are shot out of the hand
-    /// (replay success 30 % → 50 % at 0.3 m/s, same setting as above); it also sets F_max (struct docs).
+    /// (replay success 30 % → 50 % at 0.3 m/s, same setting as above; with friction in the push-out pass 1 m/s
+    /// reproduces 85.5 % vs 89.2 %, README sweep); it also sets F_max (struct docs).
     pub max_corrective_velocity: f64,
+    /// Rapier's friction model. `simplified` (rapier's default) solves one friction constraint per group
+    /// of 4 manifold points plus a twist constraint; `coulomb` one per point. The 815 labelled replays
+    /// (`challenge`) gave the same agreement (56.6 %) and 88.2 % vs 88.6 % of Isaac's successes
+    /// reproduced with `coulomb`, in 18 % more time.
+    pub friction_model: FrictionModelChoice,
+    /// Solve friction in the biased (penetration push-out) pass of each substep too (rapier's
+    /// `friction_in_bias_pass`; rapier's default is off, for tall stacks). Off, the push-out of the fingers
+    /// that close inside the object (the demos close them ≈1.3 cm inside) slides the object through the
+    /// grasp without friction. Labelled GraspM3 replays (815, `challenge`): Isaac's known successes
+    /// reproduced 62.5 % → 88.6 % (agreement 69.0 % → 56.6 %, like a MuJoCo port's 56 %, fidelity-notes.md);
+    /// the median hand–object force while lifting went from 96 N to 168 N (README fidelity sweep).
+    pub friction_in_bias_pass: bool,
+}
+
+/// Rapier's friction model (`FrictionModel`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrictionModelChoice {
+    Simplified,
+    Coulomb,
 }
 
 impl Default for ContactConfig {
@@ -284,6 +309,8 @@ impl Default for ContactConfig {
             recycling: false,
             prediction_distance: 0.002,
             max_corrective_velocity: 0.3,
+            friction_model: FrictionModelChoice::Simplified,
+            friction_in_bias_pass: true,
         }
     }
 }
@@ -458,7 +485,7 @@ impl TaskConfig {
             hand_model: HandOptions {
                 wrist_drive: Drive { armature: WRIST_ARMATURE, ..HandOptions::default().wrist_drive },
                 finger_drive: Drive {
-                    armature: if profile == Profile::Physical { FINGER_ARMATURE_PHYSICAL } else { 0.0 },
+                    armature: FINGER_ARMATURE,
                     ..HandOptions::default().finger_drive
                 },
                 ..HandOptions::default()
@@ -624,14 +651,14 @@ mod tests {
     }
 
     #[test]
-    fn profile_sets_the_finger_armature_and_a_field_overrides_it() {
+    fn both_profiles_arm_the_fingers_and_a_field_overrides_it() {
         let physical = TaskConfig::from_json("{}").unwrap();
-        assert_eq!(physical.hand_model.finger_drive.armature, FINGER_ARMATURE_PHYSICAL);
+        assert_eq!(physical.hand_model.finger_drive.armature, FINGER_ARMATURE);
         let challenge = TaskConfig::from_json(r#"{"profile": "challenge"}"#).unwrap();
-        assert_eq!(challenge.hand_model.finger_drive.armature, 0.0); // Isaac's `use_physx_armature` with 0
-        // the wrist, the gains and the limits are the same in both
-        assert_eq!(challenge.hand_model.wrist_drive, physical.hand_model.wrist_drive);
-        assert_eq!(challenge.hand_model.finger_drive.stiffness, physical.hand_model.finger_drive.stiffness);
+        // the drives, the contact model and the solver are the same in both; only the quirks differ
+        assert_eq!(challenge.hand_model, physical.hand_model);
+        assert_eq!((&challenge.contact, &challenge.solver), (&physical.contact, &physical.solver));
+        assert_ne!(challenge.quirks, physical.quirks);
         let c = TaskConfig::from_json(r#"{"hand_model": {"finger_drive": {"armature": 0.0}}}"#).unwrap();
         assert_eq!(c.hand_model.finger_drive.armature, 0.0);
         assert_eq!(c.hand_model.finger_drive.max_force, physical.hand_model.finger_drive.max_force);

@@ -56,6 +56,9 @@ fn bits(r: &EpisodeResult) -> Vec<u64> {
         for row in &t.joint_pos {
             v.extend(row.iter().map(|x| x.to_bits()));
         }
+        for row in &t.contact {
+            v.extend(row.iter().map(|x| x.to_bits()));
+        }
     }
     v
 }
@@ -179,6 +182,7 @@ fn traces_start_with_the_observation_and_follow_the_plan() {
     assert_eq!(stacked.steps, 46);
     assert_eq!(stacked.palm_pose.len(), 2 * 46 * 7);
     assert_eq!(stacked.joint_pos.len(), 2 * 46 * 17);
+    assert_eq!(stacked.contact.len(), 2 * 46 * 2);
     assert_eq!(stacked.obj_pose[46 * 7..46 * 7 + 7], r[3].obj_pose0);
 }
 

@@ -8,10 +8,10 @@
 //!
 //! Rapier's contact spring and push-back capacity scale with the pair's effective mass, so the pads are
 //! built as the hand's fingers are simulated: a 5 g link (a bare O6 finger link) plus its drive's armature,
-//! reflected to the fingertip (armature / lever², [`FINGER_LEVER`]). In the `physical` profile
-//! (finger armature 0.001 kg·m², `task::FINGER_ARMATURE_PHYSICAL`) that passes the 1 mm bar; the `challenge`
-//! profile keeps Isaac's bare links (armature 0) and [`bare_finger_links_sink_deeper`] records how far
-//! they sink instead of hiding it. 1 kg pads (near-kinematic) bound the box side alone.
+//! reflected to the fingertip (armature / lever², [`FINGER_LEVER`]). With the engine's finger armature
+//! (0.001 kg·m², `task::FINGER_ARMATURE`, both profiles) that passes the 1 mm bar; Isaac's bare links
+//! (armature 0) would not, and [`bare_finger_links_sink_deeper`] records how far they sink. 1 kg pads
+//! (near-kinematic) bound the box side alone.
 
 mod engine_common;
 
@@ -104,10 +104,10 @@ fn squeeze(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armature: f3
 
 #[test]
 fn squeezed_20g_box_is_held_and_finger_pads_sink_at_most_1mm() {
-    // The physical profile (the default): 5 g finger pads with the profile's finger armature, and 1 kg pads.
+    // 5 g finger pads with the engine's finger armature (both profiles), and 1 kg pads.
     let e = engine_common::engine("{}");
     let armature = finger_pad_armature(e.config());
-    assert!(armature > 0.0, "the physical profile's fingers carry armature");
+    assert!(armature > 0.0, "the engine's fingers carry armature");
     for force in [2.0, 10.0] {
         for (what, mass, arm) in [("finger pads", LIGHT_PAD_MASS, armature), ("1 kg pads", PAD_MASS, 0.0)] {
             let s = squeeze(e.template(), force, mass, arm, 1.0);
@@ -146,6 +146,19 @@ fn squeezes_beyond_the_contact_force_capacity_push_through() {
 }
 
 #[test]
+fn the_contact_config_reaches_rapiers_integration_parameters() {
+    let d = engine_common::engine("{}");
+    let p = d.template().integration_parameters();
+    assert!(p.friction_in_bias_pass && p.friction_model == FrictionModel::Simplified);
+    assert_eq!(p.normalized_max_corrective_velocity, 0.3);
+    let e = engine_common::engine(r#"{"contact": {"friction_model": "coulomb", "friction_in_bias_pass": false}}"#);
+    let p = e.template().integration_parameters();
+    assert!(!p.friction_in_bias_pass && p.friction_model == FrictionModel::Coulomb);
+    let err = TaskConfig::from_json(r#"{"contact": {"friction_model": "anisotropic"}}"#).unwrap_err().to_string();
+    assert!(err.contains("friction_model") || err.contains("anisotropic"), "{err}");
+}
+
+#[test]
 fn rapier_default_contacts_are_softer_than_ours() {
     // The reason for `contact.natural_frequency`: with rapier's defaults (30 Hz, ζ = 10) the same squeeze
     // sinks the pads several mm (rapier-notes R3).
@@ -162,16 +175,15 @@ fn rapier_default_contacts_are_softer_than_ours() {
 
 #[test]
 fn bare_finger_links_sink_deeper() {
-    // The challenge profile keeps Isaac's armature 0: the pads are bare 5 g links, the contact pair is ~5×
-    // lighter than with 1 kg pads, and rapier's mass-scaled contact is softer and weaker. Recorded, and
-    // bounded so a regression shows.
-    let e = engine_common::engine(r#"{"profile": "challenge"}"#);
+    // Isaac's armature 0: the pads are bare 5 g links, the contact pair is ~5× lighter than with 1 kg pads,
+    // and rapier's mass-scaled contact is softer and weaker. Recorded, and bounded so a regression shows.
+    let e = engine_common::engine(r#"{"profile": "challenge", "hand_model": {"finger_drive": {"armature": 0.0}}}"#);
     assert_eq!(finger_pad_armature(e.config()), 0.0);
     let heavy = squeeze(e.template(), 10.0, PAD_MASS, 0.0, 1.0);
     let bare = squeeze(e.template(), 10.0, LIGHT_PAD_MASS, 0.0, 1.0);
-    let physical = engine_common::engine("{}");
-    let armed = squeeze(physical.template(), 10.0, LIGHT_PAD_MASS, finger_pad_armature(physical.config()), 1.0);
-    println!("10 N: 1 kg pads {:.3} mm, bare 5 g pads {:.3} mm, 5 g pads with the physical armature {:.3} mm", heavy.penetration * 1e3, bare.penetration * 1e3, armed.penetration * 1e3);
+    let engine = engine_common::engine(r#"{"profile": "challenge"}"#);
+    let armed = squeeze(engine.template(), 10.0, LIGHT_PAD_MASS, finger_pad_armature(engine.config()), 1.0);
+    println!("10 N: 1 kg pads {:.3} mm, bare 5 g pads {:.3} mm, 5 g pads with the engine's finger armature {:.3} mm", heavy.penetration * 1e3, bare.penetration * 1e3, armed.penetration * 1e3);
     assert!(bare.penetration > heavy.penetration && bare.penetration > armed.penetration);
     assert!(bare.penetration < 2e-2, "5 g pads sink {:.2} mm", bare.penetration * 1e3);
 }

@@ -88,6 +88,9 @@ fn the_hand_tracks_wrist_and_finger_targets_in_free_space() {
     let r = record_one(&e, episode(id, reset, plan.clone()));
     let t = r.trace.unwrap();
     assert_eq!(t.joint_pos.len(), plan.len() + 1);
+    // the plan stays clear of the object: the contact trace reads exactly zero
+    assert_eq!(t.contact.len(), plan.len() + 1);
+    assert!(t.contact.iter().all(|c| *c == [0.0, 0.0]), "{:?}", t.contact);
     let hand = e.hand();
     let (mut lin, mut ang, mut finger, mut n) = (0.0, 0.0, 0.0, 0.0);
     for (k, q) in t.joint_pos.iter().enumerate() {

@@ -1,0 +1,63 @@
+"""Three-way fidelity: dexwarp (rapier), the MuJoCo cross-check and Isaac Gym's labels on the same replays.
+
+Draws a balanced sample of labelled GraspM3 trajectories (PER Isaac successes and PER Isaac failures, seeded),
+replays them in MuJoCo (the `dexwarp crosscheck` model) and in dexwarp under each task-config override, and prints
+for each engine the share of Isaac's successes it reproduces, the share of Isaac's failures it lifts anyway, and its
+agreement with Isaac and with MuJoCo. On a balanced sample, agreement with Isaac = (reproduced + 1 − lifted
+failures) / 2.
+
+    python benchmarks/three_way.py '[{}, {"contact": {"natural_frequency": 480}}]' --per 60
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from dexwarp_rs import crosscheck, data, engine, paths
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("configs", nargs="?", default="[{}]", help="JSON list of task-config overrides for dexwarp")
+    ap.add_argument("--profile", default="challenge", choices=("physical", "challenge"))
+    ap.add_argument("--per", type=int, default=60, help="Isaac successes and Isaac failures drawn (each)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    g3 = paths.graspm3_dir()
+    if g3 is None:
+        raise SystemExit("no GraspM3 data: set $DEXWARP_DATA")
+    labels = data.load_labels(g3 / "isaac_replay_labels.json")
+    sc = crosscheck.make_scenario(max_episodes=10**6, profile=args.profile)
+    lab = []
+    for e in sc.episodes:
+        name, b = e.label.rsplit("#", 1)
+        x = labels.get(name, int(b))
+        lab.append(x.label if x is not None else None)
+    rng = np.random.default_rng(args.seed)
+    succ = [i for i, x in enumerate(lab) if x == "success"]
+    fail = [i for i, x in enumerate(lab) if x == "failure"]
+    pick = sorted(rng.choice(succ, args.per, replace=False).tolist() + rng.choice(fail, args.per, replace=False).tolist())
+    eps = [sc.episodes[i] for i in pick]
+    isaac = np.array([lab[i] == "success" for i in pick])
+    mj = [crosscheck.run_mujoco(sc.hand_desc, sc.task_config, sc.objects, e) for e in eps]
+    ms = np.array([m["success"] for m in mj], dtype=bool)
+    print(f"{len(eps)} labelled replays ({args.per} Isaac successes, {args.per} failures), profile {args.profile}")
+
+    def line(name: str, ok: np.ndarray, extra: str = "") -> None:
+        print(f"{name}: Isaac successes reproduced {ok[isaac].mean():.3f}, Isaac failures lifted {ok[~isaac].mean():.3f}, "
+              f"agreement with Isaac {np.mean(ok == isaac):.3f}{extra}", flush=True)
+
+    line("MuJoCo", ms, f", diverged {sum(m['status'] != 0 for m in mj)}")
+    for override in json.loads(args.configs):
+        eng, _ = engine.make_engine(None, {"profile": args.profile, **override})
+        res = eng.rollout(crosscheck.episode_batch(eps, sc.objects.register(eng)))
+        ok = res["success"].astype(bool)
+        line(f"dexwarp {json.dumps(override)}", ok,
+             f", agreement with MuJoCo {np.mean(ok == ms):.3f}, diverged {int(np.sum(res['status'] != 0))}")
+
+
+if __name__ == "__main__":
+    main()
