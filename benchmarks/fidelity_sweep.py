@@ -4,7 +4,8 @@ Replays every `stride`-th Isaac-labelled GraspM3 trajectory (canonicalised like 
 and prints the per-trajectory agreement, the share of Isaac's known successes reproduced, the success rate, and
 how far the driven finger joints stay from their targets while the object is held (mean |target − q| over plan
 frames 36–55, median over the episodes that succeed here; Isaac's stay ≈0.11 rad short, fidelity notes) and the
-hand–object normal force over the same frames (median over those episodes, from `trace_contact`).
+hand–object normal force and deepest penetration over the same frames (medians over those episodes, from
+`trace_contact`).
 
     python benchmarks/fidelity_sweep.py '[{}, {"solver": {"substeps": 8}}]' --stride 3
 """
@@ -51,12 +52,18 @@ def main() -> None:
         print(f"{json.dumps(override)}: n={conf['labelled']} agreement={conf['agreement']:.3f} "
               f"isaac_successes_reproduced={conf['isaac_successes_reproduced']:.3f} "
               f"success={conf['dexwarp_success_rate_on_labelled']:.3f} "
-              f"finger_gap_rad={np.nanmedian(gap[ok]) if ok.any() else float('nan'):.4f} "
-              f"hold_force_N={np.nanmedian(res['trace_contact'][ok][:, HOLD_FRAMES, 0]) if ok.any() else float('nan'):.0f} "
+              f"finger_gap_rad={median_where(gap, ok):.4f} "
+              f"hold_force_N={median_where(res['trace_contact'][:, HOLD_FRAMES, 0], ok):.0f} "
+              f"hold_depth_mm={1e3 * median_where(res['trace_contact'][:, HOLD_FRAMES, 1], ok):.1f} "
               f"diverged={int(np.sum(res['status'] != 0))} ({time.perf_counter() - t0:.0f} s)", flush=True)
         reasons = Counter(r.split(":")[0] for r, s in zip(res["status_reason"], res["status"]) if s != 0)
         if reasons:
             print("  diverged because: " + "; ".join(f"{n}× {r}" for r, n in reasons.most_common(3)), flush=True)
+
+
+def median_where(values: np.ndarray, ok: np.ndarray) -> float:
+    """Median (NaN ignored) of the rows of `values` where `ok`; NaN when none."""
+    return float(np.nanmedian(values[ok])) if ok.any() else float("nan")
 
 
 HOLD_FRAMES = slice(36, 56)  # plan frames with the fingers closed and the object lifting (t_l ≈ 34, task-spec §7)
