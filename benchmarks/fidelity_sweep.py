@@ -2,10 +2,9 @@
 
 Replays every `stride`-th Isaac-labelled GraspM3 trajectory (canonicalised like Isaac's filter) for each config
 and prints the per-trajectory agreement, the share of Isaac's known successes reproduced, the success rate, and
-how far the driven finger joints stay from their targets while the object is held (mean |target − q| over plan
-frames 36–55, median over the episodes that succeed here; Isaac's stay ≈0.11 rad short, fidelity notes) and the
-hand–object normal force and deepest penetration over the same frames (medians over those episodes, from
-`trace_contact`).
+how the hand holds the object (``replay.hold_metrics`` over plan frames 36–55: how far the driven finger joints
+stay short of their targets, Isaac's ≈0.11 rad per the fidelity notes, and the hand–object normal force and
+deepest penetration from `trace_contact`; medians over the episodes that succeed here).
 
     python benchmarks/fidelity_sweep.py '[{}, {"solver": {"substeps": 8}}]' --stride 3
 """
@@ -48,42 +47,18 @@ def main() -> None:
         res = eng.rollout(batch, record=np.ones(len(sel), dtype=bool))
         ok = res["success"].astype(bool)
         conf = replay.confusion(ok, [lab[i].label for i in sel])
-        gap = finger_gap(eng, batch, res)
+        hold = replay.hold_metrics(eng.describe_hand()["joints"], batch["plans"], batch["lengths"],
+                                   res["trace_joint_pos"], res["trace_contact"])
         print(f"{json.dumps(override)}: n={conf['labelled']} agreement={conf['agreement']:.3f} "
               f"isaac_successes_reproduced={conf['isaac_successes_reproduced']:.3f} "
               f"success={conf['dexwarp_success_rate_on_labelled']:.3f} "
-              f"finger_gap_rad={median_where(gap, ok):.4f} "
-              f"hold_force_N={median_where(res['trace_contact'][:, HOLD_FRAMES, 0], ok):.0f} "
-              f"hold_depth_mm={1e3 * median_where(res['trace_contact'][:, HOLD_FRAMES, 1], ok):.1f} "
+              f"finger_gap_rad={replay.median_where(hold['finger_gap_rad'], ok):.4f} "
+              f"hold_force_N={replay.median_where(hold['hold_force_N'], ok):.0f} "
+              f"hold_depth_mm={1e3 * replay.median_where(hold['hold_depth_m'], ok):.1f} "
               f"diverged={int(np.sum(res['status'] != 0))} ({time.perf_counter() - t0:.0f} s)", flush=True)
         reasons = Counter(r.split(":")[0] for r, s in zip(res["status_reason"], res["status"]) if s != 0)
         if reasons:
             print("  diverged because: " + "; ".join(f"{n}× {r}" for r, n in reasons.most_common(3)), flush=True)
-
-
-def median_where(values: np.ndarray, ok: np.ndarray) -> float:
-    """Median (NaN ignored) of the rows of `values` where `ok`; NaN when none."""
-    return float(np.nanmedian(values[ok])) if ok.any() else float("nan")
-
-
-HOLD_FRAMES = slice(36, 56)  # plan frames with the fingers closed and the object lifting (t_l ≈ 34, task-spec §7)
-
-
-def finger_gap(eng, batch: dict, res: dict) -> np.ndarray:
-    """Per episode: mean over HOLD_FRAMES and the driven finger joints of target − position, rad (NaN for a
-    diverged episode). Row k of the trace is the state after plan frame k (row 0: after the warm-up)."""
-    joints = eng.describe_hand()["joints"]
-    driven = [(j, jt["command"]["action"]) for j, jt in enumerate(joints) if jt["kind"] == "revolute"
-              and "action" in jt["command"] and jt["command"]["action"] >= 6]
-    q = res["trace_joint_pos"]
-    plans = batch["plans"]
-    frames = np.arange(q.shape[1])[HOLD_FRAMES]
-    out = np.full(len(q), np.nan)
-    for e in range(len(q)):
-        f = frames[frames <= batch["lengths"][e]]
-        if len(f) and np.all(np.isfinite(q[e, f])):
-            out[e] = np.mean([plans[e, f - 1, a] - q[e, f, j] for j, a in driven])
-    return out
 
 
 if __name__ == "__main__":

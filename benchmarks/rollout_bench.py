@@ -11,12 +11,13 @@ Printed: physics steps per second per core and episodes per second for both (one
 scaling from 1 to all cores (``num_threads``), its end-to-end episodes/s with early termination on all cores,
 and, last, ``ratio dexwarp/mujoco per core: X.XX``.
 
-Usage: python benchmarks/rollout_bench.py [--episodes 8] [--mujoco-episodes 8] [--threads 1,2] [...]
+Usage: python benchmarks/rollout_bench.py [--episodes 8] [--mujoco-episodes 8] [--threads 1,2] [--config JSON] [...]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -41,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trajectories")
     parser.add_argument("--objects", help="comma-separated object names")
     parser.add_argument("--profile", choices=("physical", "challenge"), default="physical")
+    parser.add_argument("--config", default="{}", help="JSON task-config overrides for both engines, e.g. "
+                        "'{\"solver\": {\"substeps\": 4, \"pgs_iterations\": 16}}'")
     args = parser.parse_args(argv)
 
     from dexwarp_rs import crosscheck
@@ -53,11 +56,11 @@ def main(argv: list[str] | None = None) -> int:
     names = [n.strip() for n in args.objects.split(",")] if args.objects else None
     scenario = crosscheck.make_scenario(hand=args.hand, meshdata=args.meshdata, trajectories=args.trajectories,
                                         object_names=names, max_episodes=max(args.episodes, n_mj),
-                                        profile=args.profile)
+                                        profile=args.profile, config=json.loads(args.config))
     episodes = scenario.episodes[: args.episodes]
     batch = scenario.batch(episodes)
     print(f"scenes: {scenario.source}; {len(episodes)} dexwarp / {min(n_mj, len(scenario.episodes))} MuJoCo "
-          f"episodes; hand: {scenario.hand_label}; profile: {args.profile}; {cores} cores")
+          f"episodes; hand: {scenario.hand_label}; profile: {args.profile}; overrides {args.config}; {cores} cores")
 
     # dexwarp, one thread, fixed length
     scenario.engine.rollout(scenario.batch(episodes[:1]), num_threads=1)  # warm caches

@@ -2,9 +2,10 @@
 
 Draws a balanced sample of labelled GraspM3 trajectories (PER Isaac successes and PER Isaac failures, seeded),
 replays them in MuJoCo (the `dexwarp crosscheck` model) and in dexwarp under each task-config override, and prints
-for each engine the share of Isaac's successes it reproduces, the share of Isaac's failures it lifts anyway, and its
-agreement with Isaac and with MuJoCo. On a balanced sample, agreement with Isaac = (reproduced + 1 − lifted
-failures) / 2.
+for each engine the share of Isaac's successes it reproduces, the share of Isaac's failures it lifts anyway, its
+agreement with Isaac and with MuJoCo, and how it holds the objects it lifts (``replay.hold_metrics``: finger gap,
+hand–object force and penetration while lifting, medians over its successes). On a balanced sample, agreement with
+Isaac = (reproduced + 1 − lifted failures) / 2.
 
     python benchmarks/three_way.py '[{}, {"contact": {"natural_frequency": 480}}]' --per 60
 """
@@ -16,7 +17,7 @@ import json
 
 import numpy as np
 
-from dexwarp_rs import crosscheck, data, engine, paths
+from dexwarp_rs import crosscheck, data, engine, paths, replay
 
 
 def main() -> None:
@@ -33,8 +34,7 @@ def main() -> None:
     sc = crosscheck.make_scenario(max_episodes=10**6, profile=args.profile)
     lab = []
     for e in sc.episodes:
-        name, b = e.label.rsplit("#", 1)
-        x = labels.get(name, int(b))
+        x = labels.get(sc.objects.names[e.object_index], e.traj_index)
         lab.append(x.label if x is not None else None)
     rng = np.random.default_rng(args.seed)
     succ = [i for i, x in enumerate(lab) if x == "success"]
@@ -42,21 +42,38 @@ def main() -> None:
     pick = sorted(rng.choice(succ, args.per, replace=False).tolist() + rng.choice(fail, args.per, replace=False).tolist())
     eps = [sc.episodes[i] for i in pick]
     isaac = np.array([lab[i] == "success" for i in pick])
-    mj = [crosscheck.run_mujoco(sc.hand_desc, sc.task_config, sc.objects, e) for e in eps]
+    mj = [crosscheck.run_mujoco(sc.hand_desc, sc.task_config, sc.objects, e, record=True) for e in eps]
     ms = np.array([m["success"] for m in mj], dtype=bool)
     print(f"{len(eps)} labelled replays ({args.per} Isaac successes, {args.per} failures), profile {args.profile}")
+    plans = np.stack([e.plan for e in eps])
+    lengths = np.array([len(e.plan) for e in eps])
 
-    def line(name: str, ok: np.ndarray, extra: str = "") -> None:
+    def line(name: str, ok: np.ndarray, joints: list, joint_trace: np.ndarray, contact_trace: np.ndarray,
+             extra: str = "") -> None:
+        hold = replay.hold_metrics(joints, plans, lengths, joint_trace, contact_trace)
         print(f"{name}: Isaac successes reproduced {ok[isaac].mean():.3f}, Isaac failures lifted {ok[~isaac].mean():.3f}, "
-              f"agreement with Isaac {np.mean(ok == isaac):.3f}{extra}", flush=True)
+              f"agreement with Isaac {np.mean(ok == isaac):.3f}{extra}; while lifting: finger gap "
+              f"{replay.median_where(hold['finger_gap_rad'], ok):.4f} rad, hand-object force "
+              f"{replay.median_where(hold['hold_force_N'], ok):.0f} N, penetration "
+              f"{1e3 * replay.median_where(hold['hold_depth_m'], ok):.1f} mm", flush=True)
 
-    line("MuJoCo", ms, f", diverged {sum(m['status'] != 0 for m in mj)}")
+    def padded(key: str, cols: int) -> np.ndarray:
+        # a diverged MuJoCo episode's trace stops where it diverged: NaN after that
+        out = np.full((len(mj), plans.shape[1] + 1, cols), np.nan)
+        for k, m in enumerate(mj):
+            rows = np.asarray(m[key], dtype=float).reshape(-1, cols)
+            out[k, : len(rows)] = rows
+        return out
+
+    joints = sc.hand_desc["joints"]
+    line("MuJoCo", ms, joints, padded("trace_joint_pos", len(joints)), padded("trace_contact", 2),
+         f", diverged {sum(m['status'] != 0 for m in mj)}")
     for override in json.loads(args.configs):
         eng, _ = engine.make_engine(None, {"profile": args.profile, **override})
-        res = eng.rollout(crosscheck.episode_batch(eps, sc.objects.register(eng)))
+        res = eng.rollout(crosscheck.episode_batch(eps, sc.objects.register(eng)), record=np.ones(len(eps), dtype=bool))
         ok = res["success"].astype(bool)
-        line(f"dexwarp {json.dumps(override)}", ok,
-             f", agreement with MuJoCo {np.mean(ok == ms):.3f}, diverged {int(np.sum(res['status'] != 0))}")
+        line(f"dexwarp {json.dumps(override)}", ok, eng.describe_hand()["joints"], res["trace_joint_pos"],
+             res["trace_contact"], f", agreement with MuJoCo {np.mean(ok == ms):.3f}, diverged {int(np.sum(res['status'] != 0))}")
 
 
 if __name__ == "__main__":

@@ -301,6 +301,18 @@ def _far_reset(episode) -> np.ndarray:
     return cmd
 
 
+def test_replays_name_their_trajectory(scenario):
+    from dexwarp_rs import data, paths
+
+    # 4 episodes over 2 objects: trajectory 0 of each, then trajectory 1 of each
+    got = [(scenario.objects.names[e.object_index], e.traj_index) for e in scenario.episodes]
+    assert got == [(BOTTLE, 0), (BOWL, 0), (BOTTLE, 1), (BOWL, 1)]
+    for e, (name, k) in zip(scenario.episodes, got):
+        traj = data.load_trajectories(paths.graspm3_dir() / "trajectories" / f"{name}.npy").canonicalised(rewrap=False)  # physical
+        np.testing.assert_array_equal(e.plan, traj.grasp_seqs[k][1:])
+        assert e.scale == float(traj.obj_scale[k])
+
+
 def test_mujoco_wrist_tracks_its_targets_in_free_space(scenario):
     e = scenario.episodes[0]
     reset = _far_reset(e)
@@ -313,6 +325,7 @@ def test_mujoco_wrist_tracks_its_targets_in_free_space(scenario):
     scene = xc.mujoco_scene(scenario.hand_desc, scenario.task_config, scenario.objects, e)
     res = xc.run_episode(scene, reset, plan, spawn_min_z=-0.05, rotation=e.rotation, record=True)
     assert res["status"] == 0 and not res["warnings"], res
+    assert np.all(res["trace_contact"] == 0)  # the hand never touches the object: no force, no penetration
     palm = res["trace_palm_pose"][1:, :3]
     commanded = plan[:, :3] + np.asarray(scenario.hand_desc["wrist_offset"])
     err = np.linalg.norm(palm - commanded, axis=1)
@@ -323,6 +336,29 @@ def test_mujoco_wrist_tracks_its_targets_in_free_space(scenario):
     rapier = scenario.engine.rollout(scenario.batch([ep]), record=np.array([True]))
     diff = np.linalg.norm(rapier["trace_palm_pose"][0][:, :3] - res["trace_palm_pose"][:, :3], axis=1)
     assert diff.max() < 0.003, diff
+
+
+def test_mujoco_contact_trace_reads_the_hand_object_contacts(scenario):
+    from dexwarp_rs import data
+
+    e = scenario.episodes[1]  # the bowl, trajectory 0: the fingers close on it by plan frame 31
+    scene = xc.mujoco_scene(scenario.hand_desc, scenario.task_config, scenario.objects, e)
+    min_z = float(data.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale))
+    res = xc.run_episode(scene, e.reset_command, e.plan[:31], spawn_min_z=min_z, rotation=e.rotation, record=True)
+    force, depth = res["trace_contact"][-1]
+    assert (force, depth) == scene.hand_object_contact()
+    # penetration: the deepest signed distance over every (hand geom, object geom) pair, queried directly
+    m, d = scene.model, scene.data
+    deepest = max(-scene.mujoco.mj_geomDistance(m, d, gh, go, 0.01, None)
+                  for gh in scene.hand_geoms for go in scene.object_geoms)
+    assert depth > 1e-3 and depth == pytest.approx(deepest, abs=1e-6)
+    # force: positive, and at most the sum of the normal forces of the hand-object contacts (triangle inequality;
+    # with elliptic cones a contact's first constraint row is its normal force)
+    rows = [int(d.contact.efc_address[c]) for c in range(d.ncon)
+            if {scene.geom_is_hand[d.contact.geom1[c]], scene.geom_is_hand[d.contact.geom2[c]]} == {True, False}
+            and (scene.geom_is_object[d.contact.geom1[c]] or scene.geom_is_object[d.contact.geom2[c]])]
+    assert 1.0 < force <= sum(d.efc_force[r] for r in rows) + 1e-9
+    assert res["trace_contact"][0].tolist() == [0.0, 0.0]  # after the warm-up the hand is still away
 
 
 def test_object_dropped_on_the_table_settles_at_the_rapier_height(scenario):

@@ -201,3 +201,28 @@ def test_trace_fidelity_against_isaac_height_traces():
     t = replay.trace_fidelity(rs, res, traces)
     assert t["first_frame_off_by_1cm"]["missed"]["quartiles"] == [20.0] * 3
     assert t["height_rms_m"]["diverged"] == 1 and t["height_rms_m"]["median"] == pytest.approx(0.001)
+
+
+def test_hold_metrics_on_synthetic_traces():
+    # one driven finger joint (joint 1, action 6), one coupled joint and one wrist joint that must be ignored
+    joints = [{"kind": "prismatic", "command": {"action": 0}},
+              {"kind": "revolute", "command": {"action": 6}},
+              {"kind": "revolute", "command": {"coupled_to": 1, "ratio": 1.2}}]
+    frames = 70
+    plans = np.zeros((3, frames - 1, 12))
+    plans[:, :, 6] = 1.0  # finger target 1 rad all along
+    q = np.zeros((3, frames, 3))
+    q[:, :, 1] = 0.9  # 0.1 rad short
+    q[:, :, 0] = 5.0  # the wrist is not a finger
+    contact = np.zeros((3, frames, 2))
+    contact[:, replay.HOLD_FRAMES, 0] = np.arange(20)  # median of 0..19 = 9.5
+    contact[:, replay.HOLD_FRAMES, 1] = 0.002
+    lengths = np.array([frames - 1, frames - 1, 30])  # episode 2 ends before the hold frames
+    q[1, 40, 1] = np.nan  # episode 1 diverged inside them
+    m = replay.hold_metrics(joints, plans, lengths, q, contact)
+    assert m["finger_gap_rad"][0] == pytest.approx(0.1) and np.isnan(m["finger_gap_rad"][1:]).all()
+    assert m["hold_force_N"][0] == m["hold_force_N"][1] == 9.5 and np.isnan(m["hold_force_N"][2])
+    assert m["hold_depth_m"][0] == 0.002
+    ok = np.array([True, True, False])
+    assert replay.median_where(m["finger_gap_rad"], ok) == pytest.approx(0.1)
+    assert np.isnan(replay.median_where(m["hold_force_N"], np.zeros(3, dtype=bool)))

@@ -210,6 +210,20 @@ def test_resume_refuses_another_encoder(full_run):
         Trainer(cfg, resume=ckpt, progress=False)
 
 
+def test_resume_finds_a_moved_encoder(full_run, tmp_path):
+    out, _, _ = full_run
+    ckpt = load_checkpoint(out / CHECKPOINT_FILE)
+    # a file that exists is used as recorded; one that is gone falls back to the built-in encoder
+    assert paths.locate_encoder(ckpt["encoder"]["path"]) == Path(ckpt["encoder"]["path"])
+    assert paths.locate_encoder(tmp_path / "gone" / "pointnet_encoder.pt") == paths.builtin_encoder()
+    # the run's own (test) encoder is gone, so the fallback is the built-in one: a different identity, refused
+    ckpt["encoder"]["path"] = str(tmp_path / "gone.pt")
+    cfg = RunConfig.from_dict(ckpt["config"])
+    cfg.train.encoder = ""
+    with pytest.raises(ValueError, match=f"{paths.builtin_encoder()} is not the one the checkpoint was trained with"):
+        Trainer(cfg, resume=ckpt, progress=False)
+
+
 def test_lr_override_on_resume(full_run):
     out, _, _ = full_run
     ckpt = load_checkpoint(out / CHECKPOINT_FILE)

@@ -82,7 +82,7 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -790,6 +790,27 @@ class MujocoScene:
                     return True
         return False
 
+    def hand_object_contact(self) -> tuple[float, float]:
+        """Hand–object contact now: (total normal force in N, deepest penetration in m ≥ 0), as the engine's
+        ``trace_contact`` (scene.rs ``hand_object_contact``): per (hand geom, object geom) pair the magnitude
+        of the summed normal forces, summed over the pairs; contacts MuJoCo keeps inside the margin count
+        with penetration 0."""
+        m, d = self.model, self.data
+        per_pair: dict[tuple[int, int], np.ndarray] = {}
+        depth = 0.0
+        f6 = np.zeros(6)
+        for c in range(d.ncon):
+            con = d.contact[c]
+            g1, g2 = int(con.geom1), int(con.geom2)
+            if not ((self.geom_is_hand[g1] and self.geom_is_object[g2]) or (self.geom_is_hand[g2] and self.geom_is_object[g1])):
+                continue
+            depth = max(depth, -float(con.dist))
+            self.mujoco.mj_contactForce(m, d, c, f6)
+            normal = f6[0] * np.asarray(con.frame[:3])  # contact frame row 0 is the normal
+            key = (min(g1, g2), max(g1, g2))
+            per_pair[key] = per_pair.get(key, 0.0) + normal
+        return float(sum(np.linalg.norm(v) for v in per_pair.values())), depth
+
     def warnings(self) -> dict[str, int]:
         return {name: int(self.data.warning[i].number) for name, i in self._warn_ids.items()
                 if self.data.warning[i].number}
@@ -889,7 +910,8 @@ def run_episode(scene: MujocoScene, reset_command: np.ndarray, plan: np.ndarray,
     reset_targets = spec.targets(reset_command, p)
     plan_targets = spec.targets(plan, p)
 
-    trace: dict[str, list[np.ndarray]] = {"trace_palm_pose": [], "trace_obj_pose": [], "trace_joint_pos": []}
+    trace: dict[str, list[np.ndarray]] = {"trace_palm_pose": [], "trace_obj_pose": [], "trace_joint_pos": [],
+                                          "trace_contact": []}
     out: dict[str, Any] = {"success": False, "held": False, "success_step": -1, "max_lift": 0.0,
                            "final_lift": math.nan, "settled_pos": np.full(3, np.nan),
                            "palm_pose0": np.full(7, np.nan), "obj_pose0": np.full(7, np.nan),
@@ -910,6 +932,7 @@ def run_episode(scene: MujocoScene, reset_command: np.ndarray, plan: np.ndarray,
             trace["trace_palm_pose"].append(scene.palm_pose())
             trace["trace_obj_pose"].append(scene.object_pose())
             trace["trace_joint_pos"].append(scene.joint_pos())
+            trace["trace_contact"].append(np.array(scene.hand_object_contact()))
 
     scene.reset(reset_targets)
     ok = advance(reset_targets, p.steps_before_object)
@@ -952,7 +975,8 @@ def run_episode(scene: MujocoScene, reset_command: np.ndarray, plan: np.ndarray,
 @dataclass(frozen=True)
 class Episode:
     """One episode as both engines run it: an object of the set, its scale / rotation / mass / friction, the
-    reset command and the plan (L, 12)."""
+    reset command and the plan (L, 12). ``traj_index``: the trajectory's index in its GraspM3 file (the key of
+    Isaac's labels), None for episodes not replayed from one."""
 
     label: str
     object_index: int
@@ -962,6 +986,7 @@ class Episode:
     plan: np.ndarray
     mass: float
     friction: float
+    traj_index: int | None = None
 
 
 def graspm3_replays(trajectories_dir, object_names: Sequence[str], max_episodes: int, *, mass: float,
@@ -984,7 +1009,8 @@ def graspm3_replays(trajectories_dir, object_names: Sequence[str], max_episodes:
             if depth < len(traj) and len(episodes) < max_episodes:
                 seq = traj.grasp_seqs[depth]
                 episodes.append(Episode(f"{name}#{depth}", k, float(traj.obj_scale[depth]),
-                                        traj.obj_rotmat[depth].copy(), seq[0].copy(), seq[1:].copy(), mass, friction))
+                                        traj.obj_rotmat[depth].copy(), seq[0].copy(), seq[1:].copy(), mass, friction,
+                                        traj_index=depth))
         depth += 1
     return episodes
 
@@ -1073,8 +1099,7 @@ def make_scenario(*, hand=None, meshdata=None, trajectories=None, object_names: 
     used = sorted({e.object_index for e in episodes})
     objs = objs.subset([objs.names[i] for i in used])
     remap = {old: new for new, old in enumerate(used)}
-    episodes = [Episode(e.label, remap[e.object_index], e.scale, e.rotation, e.reset_command, e.plan, e.mass,
-                        e.friction) for e in episodes]
+    episodes = [replace(e, object_index=remap[e.object_index]) for e in episodes]
     ids = objs.register(engine)
     return Scenario(engine, hand_label, engine.describe_hand(), task_config, objs, ids, episodes, source)
 

@@ -200,16 +200,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run_eval)
 
 
-def _encoder_path(recorded: str) -> str:
-    """The encoder a checkpoint recorded, or, when that file is not on this machine, the built-in one (the
-    identity check that follows catches a mismatch)."""
-    if Path(recorded).is_file():
-        return recorded
-    from . import paths
-
-    return str(paths.builtin_encoder())
-
-
 def _run_eval(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -221,7 +211,7 @@ def _run_eval(args: argparse.Namespace) -> int:
     ecfg = dataclasses.replace(cfg.evaluate, **{k: v for k, v in overrides.items() if v is not None})
     ecfg.validate()
 
-    encoder = load_encoder(args.encoder or _encoder_path(ckpt["encoder"]["path"]))
+    encoder = load_encoder(args.encoder or paths.locate_encoder(ckpt["encoder"]["path"]))
     if encoder.identity != ckpt["encoder"]["identity"]:
         raise ValueError(f"encoder {encoder.source} is not the one {args.checkpoint} was trained with")
     demo = demo_from_record(ckpt["demo"])

@@ -117,6 +117,14 @@ def builtin_encoder() -> Path:
     return assets_dir() / BUILTIN_ENCODER_RELPATH
 
 
+def locate_encoder(recorded: str | os.PathLike[str]) -> Path:
+    """The encoder weights a checkpoint recorded: that file when it exists, else the built-in encoder (a run
+    trained in a checkout or wheel elsewhere). The caller checks the weights' identity against the
+    checkpoint's, so a wrong guess is an error there, never a silent mismatch."""
+    path = Path(recorded).expanduser()
+    return path if path.is_file() else builtin_encoder()
+
+
 def resolve_hand(path: str | os.PathLike[str] | None = None) -> tuple[Path, str]:
     """The hand URDF to simulate and a label saying which one it is.
 

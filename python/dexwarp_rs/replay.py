@@ -110,6 +110,42 @@ def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> d
     }
 
 
+# Plan frames with the fingers closed and the object lifting (the demos' lift onset t_l ≈ 34, task-spec §7).
+HOLD_FRAMES = slice(36, 56)
+
+
+def hold_metrics(joints: list[dict[str, Any]], plans: np.ndarray, lengths: np.ndarray, joint_trace: np.ndarray,
+                 contact_trace: np.ndarray) -> dict[str, np.ndarray]:
+    """How the hand holds the object over HOLD_FRAMES, per episode (NaN where the trace is not finite there):
+
+    * ``finger_gap_rad``: mean over those frames and the driven finger joints of commanded target − position
+      (Isaac's fingers stay ≈0.11 rad short, fidelity-notes.md);
+    * ``hold_force_N`` / ``hold_depth_m``: median hand–object normal force and deepest penetration
+      (``trace_contact`` of either engine).
+
+    ``joints``: ``engine.describe_hand()["joints"]``; ``plans`` (E, L, 12) with ``lengths``; row k of the
+    traces (E, L + 1, ·) is the state after plan frame k (row 0: after the warm-up)."""
+    driven = [(j, jt["command"]["action"]) for j, jt in enumerate(joints) if jt["kind"] == "revolute"
+              and "action" in jt["command"] and jt["command"]["action"] >= 6]
+    frames = np.arange(joint_trace.shape[1])[HOLD_FRAMES]
+    n = len(joint_trace)
+    gap, force, depth = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    for e in range(n):
+        f = frames[frames <= lengths[e]]
+        if not len(f):
+            continue
+        if np.all(np.isfinite(joint_trace[e, f])):
+            gap[e] = np.mean([plans[e, f - 1, a] - joint_trace[e, f, j] for j, a in driven])
+        if np.all(np.isfinite(contact_trace[e, f])):
+            force[e], depth[e] = np.median(contact_trace[e, f], axis=0)
+    return {"finger_gap_rad": gap, "hold_force_N": force, "hold_depth_m": depth}
+
+
+def median_where(values: np.ndarray, ok: np.ndarray) -> float:
+    """Median (NaN ignored) of ``values`` where ``ok``; NaN when there are none."""
+    return float(np.nanmedian(values[ok])) if np.any(ok) else float("nan")
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="the challenge's demo filter: replay trajectories open-loop",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -427,7 +427,7 @@ class Trainer:
         if self.cfg.train.encoder:
             path = self.cfg.train.encoder
         elif resume is not None:
-            path = resume["encoder"]["path"]
+            path = paths.locate_encoder(resume["encoder"]["path"])
         else:
             path = paths.builtin_encoder()
         enc = load_encoder(path)

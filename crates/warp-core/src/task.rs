@@ -37,10 +37,10 @@ pub const WRIST_ARMATURE: f64 = 0.01;
 /// servo reflects rotor inertia × ratio² onto its joint, of this order (inference; the O6's motor data are
 /// not public), and rapier-notes R8 puts the same 0.001 on the MuJoCo fingers. Rapier needs it where PhysX
 /// does not: its contact spring and push-back capacity scale with the effective mass, so a bare 1.4–12 g
-/// finger link under a 500 N·m drive sinks ~1 cm into the object (squeeze test: 11 mm with bare pads, 0.6 mm
-/// with this, `tests/engine_contact.rs`), and with friction in the push-out pass
-/// ([`ContactConfig::friction_in_bias_pass`]) bare links chatter: 17 of 272 labelled GraspM3 replays
-/// (`challenge`, every 3rd) diverged with fingers above 2000 rad/s, 4 with this armature.
+/// finger link sinks deeper into the object (squeeze test at 10 N: 1.5 mm with bare pads, 0.6 mm with this,
+/// `tests/engine_contact.rs`; 11 mm bare with the former 4 solver substeps), and with friction in the push-out pass
+/// ([`ContactConfig::friction_in_bias_pass`]) bare links chatter: 14 of 272 labelled GraspM3 replays
+/// (`challenge`, every 3rd, README sweep) diverged with fingers above 2000 rad/s, 2 with this armature.
 pub const FINGER_ARMATURE: f64 = 0.001;
 
 /// The two readings of the challenge's physics (module docs).
@@ -240,7 +240,7 @@ pub enum FrictionCombine {
 ///
 /// Rapier's contact is a spring whose stiffness scales with the pair's effective mass, and a penetrating
 /// contact pushes back at most at `max_corrective_velocity`. At rest that caps one contact's normal force
-/// at F_max = m_eff · v_max / (c · h) (c: the softness' CFM coefficient, h: the substep): ≈ 16 N for the
+/// at F_max = m_eff · v_max / (c · h) (c: the softness' CFM coefficient, h: the substep): ≈ 23 N for the
 /// 20 g box against heavy pads with these defaults, a few N against a bare finger link. Under the
 /// challenge's 500 N·m finger drives the fingers therefore sink ~1 cm into the object (as in MuJoCo,
 /// fidelity-notes.md), and the grasp holds by friction (which must act in the push-out pass too,
@@ -250,11 +250,11 @@ pub enum FrictionCombine {
 #[serde(deny_unknown_fields, default)]
 pub struct ContactConfig {
     /// Natural frequency (Hz) of dynamic–dynamic contacts (hand–object). Squeeze test, 10 N on the 20 g
-    /// box: 0.60 mm with 1 kg pads, 11 mm with bare 5 g pads; rapier's default 30 Hz, ζ = 10: 9.5 mm with
+    /// box: 0.60 mm with 1 kg pads, 1.5 mm with bare 5 g pads; rapier's default 30 Hz, ζ = 10: 9.5 mm with
     /// 1 kg pads.
-    /// 240 Hz halves the depth but reproduces fewer of Isaac's replay successes (86.7 % vs 89.2 % of every
-    /// 3rd labelled GraspM3 replay, `challenge`, README sweep; before friction in the push-out pass: 50 % vs
-    /// 65 % on 40 Isaac-lifted ones).
+    /// 240 Hz raises the hold force but reproduces fewer of Isaac's replay successes (86.7 % vs 91.6 % of
+    /// every 3rd labelled GraspM3 replay, `challenge`, README sweep; before friction in the push-out pass:
+    /// 50 % vs 65 % on 40 Isaac-lifted ones).
     pub natural_frequency: f64,
     /// Damping ratio of dynamic–dynamic contacts.
     pub damping_ratio: f64,
@@ -274,19 +274,21 @@ pub struct ContactConfig {
     /// Cap on the penetration push-out velocity, m/s (rapier's default 3; Isaac's
     /// `max_depenetration_velocity` is 1000, §1). With 3 m/s squeezed objects are shot out of the hand
     /// (replay success 30 % → 50 % at 0.3 m/s, same setting as above; with friction in the push-out pass 1 m/s
-    /// reproduces 85.5 % vs 89.2 %, README sweep); it also sets F_max (struct docs).
+    /// reproduced 85.5 % vs 89.2 % under the former 4 × 16 solver, 96.4 % vs 91.6 % under the current one,
+    /// README sweep, not yet measured on all 815); it also sets F_max (struct docs).
     pub max_corrective_velocity: f64,
     /// Rapier's friction model. `simplified` (rapier's default) solves one friction constraint per group
     /// of 4 manifold points plus a twist constraint; `coulomb` one per point. The 815 labelled replays
-    /// (`challenge`) gave the same agreement (56.6 %) and 88.2 % vs 88.6 % of Isaac's successes
-    /// reproduced with `coulomb`, in 18 % more time.
+    /// (`challenge`, former 4 × 16 solver) gave the same agreement (56.6 %) and 88.2 % vs 88.6 % of Isaac's
+    /// successes reproduced with `coulomb`, in 18 % more time.
     pub friction_model: FrictionModelChoice,
     /// Solve friction in the biased (penetration push-out) pass of each substep too (rapier's
     /// `friction_in_bias_pass`; rapier's default is off, for tall stacks). Off, the push-out of the fingers
-    /// that close inside the object (the demos close them ≈1.3 cm inside) slides the object through the
-    /// grasp without friction. Labelled GraspM3 replays (815, `challenge`): Isaac's known successes
-    /// reproduced 62.5 % → 88.6 % (agreement 69.0 % → 56.6 %, like a MuJoCo port's 56 %, fidelity-notes.md);
-    /// the median hand–object force while lifting went from 96 N to 168 N (README fidelity sweep).
+    /// that close inside the object (the demos close them ≈1.2 cm inside) slides the object through the
+    /// grasp without friction. Labelled GraspM3 replays (815, `challenge`, former 4 × 16 solver): Isaac's
+    /// known successes reproduced 62.5 % → 88.6 % (agreement 69.0 % → 56.6 %, like a MuJoCo port's 56 %,
+    /// fidelity-notes.md); with the current solver the median hand–object force while lifting is 227 N, 42 N
+    /// without (README fidelity sweep).
     pub friction_in_bias_pass: bool,
 }
 
@@ -321,12 +323,15 @@ impl Default for ContactConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct SolverConfig {
     /// Rapier `num_solver_iterations`: solver substeps per physics step. The multibody's mass matrix is
-    /// rebuilt every substep, the largest cost of an idle hand: 2 substeps run ≈ 1.7× faster but replayed
-    /// 45–50 % instead of 60–65 % of Isaac-lifted trajectories.
+    /// rebuilt every substep (28 % of a step, README "Speed"). Labelled GraspM3 replays (815, README "How far
+    /// to trust it"), 2 substeps × 32 sweeps against the former 4 × 16: Isaac's known successes reproduced
+    /// 90.0 % vs 88.6 % (`challenge`; `physical` 93.6 % vs 91.1 %), agreement with MuJoCo 70.8 % vs 65.8 %
+    /// (120 episodes), 1.37× the speed; 2 × 16 runs 1.7× faster than 4 × 16 and reproduces 88.9 %
+    /// (`physical` 89.6 %); 1 substep diverged twice as often (8 of 272, sweep).
     pub substeps: usize,
     /// Rapier `num_internal_pgs_iterations` per substep (rapier's default 1). The stiff drives, the light
     /// fingers and the contacts form a system one sweep does not converge: with 1 no Isaac-lifted
-    /// trajectory was lifted, with 16 most were.
+    /// trajectory was lifted, with 16 (× 4 substeps) most were.
     pub pgs_iterations: usize,
     /// Rapier `num_internal_stabilization_iterations` per substep.
     pub stabilization_iterations: usize,
@@ -336,7 +341,7 @@ pub struct SolverConfig {
 
 impl Default for SolverConfig {
     fn default() -> Self {
-        SolverConfig { substeps: 4, pgs_iterations: 16, stabilization_iterations: 1, object_additional_iterations: 0 }
+        SolverConfig { substeps: 2, pgs_iterations: 32, stabilization_iterations: 1, object_additional_iterations: 0 }
     }
 }
 
