@@ -57,16 +57,9 @@ def main() -> None:
               f"{replay.median_where(hold['hold_force_N'], ok):.0f} N, penetration "
               f"{1e3 * replay.median_where(hold['hold_depth_m'], ok):.1f} mm", flush=True)
 
-    def padded(key: str, cols: int) -> np.ndarray:
-        # a diverged MuJoCo episode's trace stops where it diverged: NaN after that
-        out = np.full((len(mj), plans.shape[1] + 1, cols), np.nan)
-        for k, m in enumerate(mj):
-            rows = np.asarray(m[key], dtype=float).reshape(-1, cols)
-            out[k, : len(rows)] = rows
-        return out
-
-    joints = sc.hand_desc["joints"]
-    line("MuJoCo", ms, joints, padded("trace_joint_pos", len(joints)), padded("trace_contact", 2),
+    joints, rows = sc.hand_desc["joints"], plans.shape[1] + 1
+    line("MuJoCo", ms, joints, crosscheck.stacked_trace(mj, "trace_joint_pos", rows, len(joints)),
+         crosscheck.stacked_trace(mj, "trace_contact", rows, 2),
          f", diverged {sum(m['status'] != 0 for m in mj)}")
     for override in json.loads(args.configs):
         eng, _ = engine.make_engine(None, {"profile": args.profile, **override})

@@ -404,6 +404,17 @@ def test_compare_counts_agreement_and_position_differences():
     assert "success agreement: 66.7%" in xc.format_report(report)
 
 
+def test_stacked_trace_pads_a_diverged_episode_with_nan():
+    full = {"trace_contact": [np.array([1.0, 0.1])] * 4}
+    short = {"trace_contact": [np.array([2.0, 0.2])] * 2}  # diverged after 2 rows
+    empty = {"trace_contact": []}  # diverged during the warm-up
+    out = xc.stacked_trace([full, short, empty], "trace_contact", 3, 2)
+    assert out.shape == (3, 3, 2)
+    np.testing.assert_array_equal(out[0], [[1.0, 0.1]] * 3)  # longer than asked: cut
+    np.testing.assert_array_equal(out[1, :2], [[2.0, 0.2]] * 2)
+    assert np.isnan(out[1, 2]).all() and np.isnan(out[2]).all()
+
+
 def test_crosscheck_command_on_a_few_episodes(tmp_path, capsys):
     import argparse
 
@@ -415,8 +426,14 @@ def test_crosscheck_command_on_a_few_episodes(tmp_path, capsys):
     assert args.func(args) == 0
     printed = capsys.readouterr().out
     assert "success agreement:" in printed and "final object position difference" in printed
+    assert "while lifting" in printed
     report = json.loads(out.read_text())
     assert report["episodes"] == 3 and len(report["per_episode"]) == 3
+    for engine in ("rapier", "mujoco"):
+        hold = report["while_lifting"][engine]
+        assert set(hold) == {"finger_gap_rad", "hold_force_N", "hold_depth_m"}
+        # NaN when that engine lifted none of the three
+        assert all(np.isnan(v) or v >= 0 for k, v in hold.items() if k != "finger_gap_rad"), hold
     assert 0.0 <= report["success_agreement"] <= 1.0
     assert report["diverged"]["mujoco"] == 0
     for ep in report["per_episode"]:

@@ -1197,6 +1197,38 @@ def compare(labels: Sequence[str], rapier: dict[str, Any], mujoco: Sequence[dict
     }
 
 
+def stacked_trace(mujoco: Sequence[dict[str, Any]], key: str, rows: int, cols: int) -> np.ndarray:
+    """The MuJoCo episodes' recorded ``key`` traces as one (E, rows, cols) array like the engine's, NaN after
+    the row where an episode stopped (it diverged)."""
+    out = np.full((len(mujoco), rows, cols), np.nan)
+    for k, m in enumerate(mujoco):
+        trace = np.asarray(m[key], dtype=float).reshape(-1, cols)[:rows]
+        out[k, : len(trace)] = trace
+    return out
+
+
+def lifting_summary(joints: list[dict[str, Any]], batch: dict[str, np.ndarray], rapier: dict[str, Any],
+                    mujoco: Sequence[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """How each engine holds what it lifts (``replay.hold_metrics``: finger gap, hand–object normal force and
+    deepest penetration over the hold frames), medians over that engine's successes; both runs recorded."""
+    from . import replay
+
+    plans, lengths = batch["plans"], batch["lengths"]
+    rows = plans.shape[1] + 1
+    traces = {
+        "rapier": (np.asarray(rapier["success"], dtype=bool) & (np.asarray(rapier["status"]) == 0),
+                   rapier["trace_joint_pos"], rapier["trace_contact"]),
+        "mujoco": (np.array([bool(m["success"]) and m["status"] == 0 for m in mujoco], dtype=bool),
+                   stacked_trace(mujoco, "trace_joint_pos", rows, len(joints)),
+                   stacked_trace(mujoco, "trace_contact", rows, 2)),
+    }
+    out = {}
+    for engine, (ok, joint_trace, contact_trace) in traces.items():
+        hold = replay.hold_metrics(joints, plans, lengths, joint_trace, contact_trace)
+        out[engine] = {k: replay.median_where(v, ok) for k, v in hold.items()}
+    return out
+
+
 def format_report(report: dict[str, Any]) -> str:
     fp, sz = report["final_pos_diff_m"], report["settled_dz_m"]
     lines = [
@@ -1212,18 +1244,28 @@ def format_report(report: dict[str, Any]) -> str:
         f"settled height difference [mm]: median {1e3 * sz['median']:.2f}, p90 {1e3 * sz['p90']:.2f}, "
         f"max {1e3 * sz['max']:.2f}",
     ]
+    lift = report.get("while_lifting")
+    if lift:
+        r, m = lift["rapier"], lift["mujoco"]
+        lines.append(f"while lifting (medians over each engine's successes): hand-object force rapier "
+                     f"{r['hold_force_N']:.0f} N / MuJoCo {m['hold_force_N']:.0f} N, penetration "
+                     f"{1e3 * r['hold_depth_m']:.1f} / {1e3 * m['hold_depth_m']:.1f} mm, finger gap "
+                     f"{r['finger_gap_rad']:.4f} / {m['finger_gap_rad']:.4f} rad")
     return "\n".join(lines)
 
 
 def run_crosscheck(scenario: Scenario, *, progress: bool = True) -> dict[str, Any]:
-    """Runs every episode of ``scenario`` in both engines and compares them (``compare``)."""
+    """Runs every episode of ``scenario`` in both engines and compares them (``compare``), adding how each
+    engine holds what it lifts (``lifting_summary``)."""
     from tqdm import tqdm
 
-    rapier = scenario.engine.rollout(scenario.batch())
+    batch = scenario.batch()
+    rapier = scenario.engine.rollout(batch, record=np.ones(len(scenario.episodes), dtype=bool))
     mujoco = []
     for episode in tqdm(scenario.episodes, desc="MuJoCo", unit="episode", disable=not progress, file=sys.stderr):
-        mujoco.append(run_mujoco(scenario.hand_desc, scenario.task_config, scenario.objects, episode))
+        mujoco.append(run_mujoco(scenario.hand_desc, scenario.task_config, scenario.objects, episode, record=True))
     report = compare([e.label for e in scenario.episodes], rapier, mujoco)
+    report["while_lifting"] = lifting_summary(scenario.hand_desc["joints"], batch, rapier, mujoco)
     report.update(source=scenario.source, hand=scenario.hand_label, profile=scenario.task_config.get("profile"),
                   mujoco_step=scenario.task_config["timing"]["physics_dt"] / MJ_SUBSTEPS)
     return report
