@@ -275,8 +275,8 @@ pub struct ContactConfig {
     /// `max_depenetration_velocity` is 1000, §1). With 3 m/s squeezed objects are shot out of the hand
     /// (replay success 30 % → 50 % at 0.3 m/s, same setting as above; with friction in the push-out pass 1 m/s
     /// reproduced 85.5 % vs 89.2 % under the former 4 × 16 solver, 96.4 % vs 91.6 % under the current one,
-    /// README sweep; on all 815 labelled 91.8 % vs 90.0 %, agreement 58.9 % vs 57.1 %: a candidate default
-    /// once the demo and the figures are re-measured); it also sets F_max (struct docs).
+    /// README sweep; on all 815 labelled 91.8 % vs 90.0 % in `challenge` but 89.6 % vs 93.6 % in `physical`,
+    /// and 68.3 % vs 70.8 % agreement with MuJoCo: no overall gain); it also sets F_max (struct docs).
     pub max_corrective_velocity: f64,
     /// Rapier's friction model. `simplified` (rapier's default) solves one friction constraint per group
     /// of 4 manifold points plus a twist constraint; `coulomb` one per point. The 815 labelled replays
