@@ -47,14 +47,13 @@ def main() -> None:
         res = eng.rollout(batch, record=np.ones(len(sel), dtype=bool))
         ok = res["success"].astype(bool)
         conf = replay.confusion(ok, [lab[i].label for i in sel])
-        hold = replay.hold_metrics(eng.describe_hand()["joints"], batch["plans"], batch["lengths"],
-                                   res["trace_joint_pos"], res["trace_contact"])
+        hold = replay.hold_medians(replay.hold_metrics(eng.describe_hand()["joints"], batch["plans"], batch["lengths"],
+                                                       res["trace_joint_pos"], res["trace_contact"]), ok)
         print(f"{json.dumps(override)}: n={conf['labelled']} agreement={conf['agreement']:.3f} "
               f"isaac_successes_reproduced={conf['isaac_successes_reproduced']:.3f} "
               f"success={conf['dexwarp_success_rate_on_labelled']:.3f} "
-              f"finger_gap_rad={replay.median_where(hold['finger_gap_rad'], ok):.4f} "
-              f"hold_force_N={replay.median_where(hold['hold_force_N'], ok):.0f} "
-              f"hold_depth_mm={1e3 * replay.median_where(hold['hold_depth_m'], ok):.1f} "
+              f"finger_gap_rad={hold['finger_gap_rad']:.4f} hold_force_N={hold['hold_force_N']:.0f} "
+              f"hold_depth_mm={1e3 * hold['hold_depth_m']:.1f} "
               f"diverged={int(np.sum(res['status'] != 0))} ({time.perf_counter() - t0:.0f} s)", flush=True)
         reasons = Counter(r.split(":")[0] for r, s in zip(res["status_reason"], res["status"]) if s != 0)
         if reasons:

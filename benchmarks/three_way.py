@@ -50,12 +50,11 @@ def main() -> None:
 
     def line(name: str, ok: np.ndarray, joints: list, joint_trace: np.ndarray, contact_trace: np.ndarray,
              extra: str = "") -> None:
-        hold = replay.hold_metrics(joints, plans, lengths, joint_trace, contact_trace)
+        hold = replay.hold_medians(replay.hold_metrics(joints, plans, lengths, joint_trace, contact_trace), ok)
         print(f"{name}: Isaac successes reproduced {ok[isaac].mean():.3f}, Isaac failures lifted {ok[~isaac].mean():.3f}, "
               f"agreement with Isaac {np.mean(ok == isaac):.3f}{extra}; while lifting: finger gap "
-              f"{replay.median_where(hold['finger_gap_rad'], ok):.4f} rad, hand-object force "
-              f"{replay.median_where(hold['hold_force_N'], ok):.0f} N, penetration "
-              f"{1e3 * replay.median_where(hold['hold_depth_m'], ok):.1f} mm", flush=True)
+              f"{hold['finger_gap_rad']:.4f} rad, hand-object force {hold['hold_force_N']:.0f} N, penetration "
+              f"{1e3 * hold['hold_depth_m']:.1f} mm", flush=True)
 
     joints, rows = sc.hand_desc["joints"], plans.shape[1] + 1
     line("MuJoCo", ms, joints, crosscheck.stacked_trace(mj, "trace_joint_pos", rows, len(joints)),

@@ -772,16 +772,18 @@ class MujocoScene:
     def joint_pos(self) -> np.ndarray:
         return self.data.qpos[self.qadr].copy()
 
+    def _hand_object_contacts(self) -> np.ndarray:
+        """Indices (into ``data.contact``) of the current contacts between a hand geom and an object geom."""
+        geom = self.data.contact.geom[: self.data.ncon]
+        a, b = geom[:, 0], geom[:, 1]
+        hit = (self.geom_is_hand[a] & self.geom_is_object[b]) | (self.geom_is_hand[b] & self.geom_is_object[a])
+        return np.flatnonzero(hit)
+
     def touching_hand(self) -> bool:
         """Whether a hand collider is within the task's ``touch_distance`` of the object."""
         d = self.data
-        n = d.ncon
-        if n:
-            geom = d.contact.geom[:n]
-            a, b = geom[:, 0], geom[:, 1]
-            hit = (self.geom_is_hand[a] & self.geom_is_object[b]) | (self.geom_is_hand[b] & self.geom_is_object[a])
-            if np.any(hit):
-                return True
+        if len(self._hand_object_contacts()):
+            return True
         reach = self.params.touch_distance
         fromto = np.zeros(6)
         for g_hand in self.hand_geoms:
@@ -799,11 +801,9 @@ class MujocoScene:
         per_pair: dict[tuple[int, int], np.ndarray] = {}
         depth = 0.0
         f6 = np.zeros(6)
-        for c in range(d.ncon):
+        for c in self._hand_object_contacts().tolist():
             con = d.contact[c]
             g1, g2 = int(con.geom1), int(con.geom2)
-            if not ((self.geom_is_hand[g1] and self.geom_is_object[g2]) or (self.geom_is_hand[g2] and self.geom_is_object[g1])):
-                continue
             depth = max(depth, -float(con.dist))
             self.mujoco.mj_contactForce(m, d, c, f6)
             normal = f6[0] * np.asarray(con.frame[:3])  # contact frame row 0 is the normal
@@ -1222,11 +1222,8 @@ def lifting_summary(joints: list[dict[str, Any]], batch: dict[str, np.ndarray], 
                    stacked_trace(mujoco, "trace_joint_pos", rows, len(joints)),
                    stacked_trace(mujoco, "trace_contact", rows, 2)),
     }
-    out = {}
-    for engine, (ok, joint_trace, contact_trace) in traces.items():
-        hold = replay.hold_metrics(joints, plans, lengths, joint_trace, contact_trace)
-        out[engine] = {k: replay.median_where(v, ok) for k, v in hold.items()}
-    return out
+    return {engine: replay.hold_medians(replay.hold_metrics(joints, plans, lengths, joint_trace, contact_trace), ok)
+            for engine, (ok, joint_trace, contact_trace) in traces.items()}
 
 
 def format_report(report: dict[str, Any]) -> str:

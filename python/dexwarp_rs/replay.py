@@ -146,6 +146,11 @@ def median_where(values: np.ndarray, ok: np.ndarray) -> float:
     return float(np.nanmedian(values[ok])) if np.any(ok) else float("nan")
 
 
+def hold_medians(hold: dict[str, np.ndarray], ok: np.ndarray) -> dict[str, float]:
+    """Each of ``hold_metrics``' values as its median over the episodes where ``ok`` (``median_where``)."""
+    return {k: median_where(v, ok) for k, v in hold.items()}
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="the challenge's demo filter: replay trajectories open-loop",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
