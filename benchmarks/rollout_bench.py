@@ -7,9 +7,11 @@ engines, so steps per second compare simulated seconds per wall second; MuJoCo s
 ``crosscheck.MJ_SUBSTEPS`` steps of 1/720 s (its own ``mj_step`` count is printed separately).
 
 Printed: physics steps per second per core and episodes per second for both (one thread each; MuJoCo is
-``mj_step`` in a Python loop with the per-step effort clamp, its model compilation timed apart), dexwarp's
-scaling from 1 to all cores (``num_threads``), its end-to-end episodes/s with early termination on all cores,
-and, last, ``ratio dexwarp/mujoco per core: X.XX``.
+``mj_step`` in a Python loop with the per-step effort clamp, its model compilation timed apart; MuJoCo runs
+twice, as the cross-check's model with its noslip friction pass and with MuJoCo's soft friction, its cheapest
+stable configuration), dexwarp's scaling from 1 to all cores (``num_threads``), its end-to-end episodes/s
+with early termination on all cores, and, last, ``ratio dexwarp/mujoco per core: X.XX`` against the faster
+of the two MuJoCo runs.
 
 Usage: python benchmarks/rollout_bench.py [--episodes 8] [--mujoco-episodes 8] [--threads 1,2] [--config JSON] [...]
 """
@@ -42,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trajectories")
     parser.add_argument("--objects", help="comma-separated object names")
     parser.add_argument("--profile", choices=("physical", "challenge"), default="physical")
+    parser.add_argument("--noslip-iterations", type=int, default=None, metavar="N",
+                        help="the MuJoCo model's noslip sweeps (default: the cross-check's); MuJoCo is also timed "
+                             "with 0, its soft friction")
     parser.add_argument("--config", default="{}", help="JSON task-config overrides for both engines, e.g. "
                         "'{\"solver\": {\"substeps\": 4, \"pgs_iterations\": 16}}'")
     args = parser.parse_args(argv)
@@ -56,7 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     names = [n.strip() for n in args.objects.split(",")] if args.objects else None
     scenario = crosscheck.make_scenario(hand=args.hand, meshdata=args.meshdata, trajectories=args.trajectories,
                                         object_names=names, max_episodes=max(args.episodes, n_mj),
-                                        profile=args.profile, config=json.loads(args.config))
+                                        profile=args.profile, config=json.loads(args.config),
+                                        **({} if args.noslip_iterations is None
+                                           else {"noslip_iterations": args.noslip_iterations}))
     episodes = scenario.episodes[: args.episodes]
     batch = scenario.batch(episodes)
     print(f"scenes: {scenario.source}; {len(episodes)} dexwarp / {min(n_mj, len(scenario.episodes))} MuJoCo "
@@ -70,29 +77,32 @@ def main(argv: list[str] | None = None) -> int:
     print(f"dexwarp (1 thread): {steps_dw} physics steps in {t_dw:.2f} s: {sps_dw:,.0f} steps/s per core, "
           f"{len(episodes) / t_dw:.2f} episodes/s")
 
-    # MuJoCo, one thread, fixed length
-    mj_eps = scenario.episodes[:n_mj]
-    t_build = t_sim = 0.0
-    steps_mj = substeps_mj = 0
+    # MuJoCo, one thread, fixed length: the cross-check's model, and with MuJoCo's soft friction (no noslip
+    # pass, its cheapest stable configuration: the ratio on the last line is against the faster of the two)
     from dexwarp_rs import data
 
-    for e in mj_eps:
-        scene, tb = _timed(lambda: crosscheck.mujoco_scene(scenario.hand_desc, scenario.task_config,
-                                                           scenario.objects, e))
-        min_z = float(data.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale))
-        r, ts = _timed(lambda: crosscheck.run_episode(scene, e.reset_command, e.plan, spawn_min_z=min_z,
-                                                      rotation=e.rotation))
-        t_build += tb
-        t_sim += ts
-        steps_mj += int(r["steps"])
-        substeps_mj += int(r["mj_steps"])
-    sps_mj = steps_mj / t_sim
-    print(f"MuJoCo (1 thread): {steps_mj} physics steps ({substeps_mj} mj_step of "
-          f"{scenario.task_config['timing']['physics_dt'] / crosscheck.MJ_SUBSTEPS * 1e3:.3f} ms) in {t_sim:.2f} s: "
-          f"{sps_mj:,.0f} steps/s per core ({substeps_mj / t_sim:,.0f} mj_step/s, "
-          f"{t_sim / substeps_mj * 1e6:.1f} µs each), {len(mj_eps) / t_sim:.2f} episodes/s; "
-          f"+ model compilation {t_build / len(mj_eps) * 1e3:.0f} ms per episode "
-          f"({len(mj_eps) / (t_sim + t_build):.2f} episodes/s with it)")
+    mj_eps = scenario.episodes[:n_mj]
+    sps_mj = {}
+    for noslip in dict.fromkeys((scenario.noslip_iterations, 0)):
+        t_build = t_sim = 0.0
+        steps_mj = substeps_mj = 0
+        for e in mj_eps:
+            scene, tb = _timed(lambda: crosscheck.mujoco_scene(scenario.hand_desc, scenario.task_config,
+                                                               scenario.objects, e, noslip_iterations=noslip))
+            min_z = float(data.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale))
+            r, ts = _timed(lambda: crosscheck.run_episode(scene, e.reset_command, e.plan, spawn_min_z=min_z,
+                                                          rotation=e.rotation))
+            t_build += tb
+            t_sim += ts
+            steps_mj += int(r["steps"])
+            substeps_mj += int(r["mj_steps"])
+        sps_mj[noslip] = steps_mj / t_sim
+        print(f"MuJoCo, noslip iterations {noslip} (1 thread): {steps_mj} physics steps ({substeps_mj} mj_step of "
+              f"{scenario.task_config['timing']['physics_dt'] / crosscheck.MJ_SUBSTEPS * 1e3:.3f} ms) in {t_sim:.2f} s: "
+              f"{sps_mj[noslip]:,.0f} steps/s per core ({substeps_mj / t_sim:,.0f} mj_step/s, "
+              f"{t_sim / substeps_mj * 1e6:.1f} µs each), {len(mj_eps) / t_sim:.2f} episodes/s; "
+              f"+ model compilation {t_build / len(mj_eps) * 1e3:.0f} ms per episode "
+              f"({len(mj_eps) / (t_sim + t_build):.2f} episodes/s with it)")
 
     # dexwarp scaling
     base = None
@@ -108,7 +118,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"dexwarp end-to-end with early stop ({max(threads)} threads): {len(episodes) / t_es:.2f} episodes/s "
           f"({int(np.sum(res_es['steps']))} of {steps_dw} physics steps simulated)")
 
-    print(f"ratio dexwarp/mujoco per core: {sps_dw / sps_mj:.2f}")
+    for noslip, sps in sps_mj.items():
+        print(f"ratio dexwarp/mujoco (noslip iterations {noslip}) per core: {sps_dw / sps:.2f}")
+    print(f"ratio dexwarp/mujoco per core: {sps_dw / max(sps_mj.values()):.2f}")
     return 0
 
 

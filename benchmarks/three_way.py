@@ -26,12 +26,14 @@ def main() -> None:
     ap.add_argument("--profile", default="challenge", choices=("physical", "challenge"))
     ap.add_argument("--per", type=int, default=60, help="Isaac successes and Isaac failures drawn (each)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--noslip-iterations", type=int, default=crosscheck.NOSLIP_ITERATIONS, metavar="N",
+                    help="the MuJoCo model's noslip sweeps (0: MuJoCo's soft friction; `dexwarp crosscheck --help`)")
     args = ap.parse_args()
     g3 = paths.graspm3_dir()
     if g3 is None:
         raise SystemExit("no GraspM3 data: set $DEXWARP_DATA")
     labels = data.load_labels(g3 / "isaac_replay_labels.json")
-    sc = crosscheck.make_scenario(max_episodes=10**6, profile=args.profile)
+    sc = crosscheck.make_scenario(max_episodes=10**6, profile=args.profile, noslip_iterations=args.noslip_iterations)
     lab = []
     for e in sc.episodes:
         x = labels.get(sc.objects.names[e.object_index], e.traj_index)
@@ -42,9 +44,11 @@ def main() -> None:
     pick = sorted(rng.choice(succ, args.per, replace=False).tolist() + rng.choice(fail, args.per, replace=False).tolist())
     eps = [sc.episodes[i] for i in pick]
     isaac = np.array([lab[i] == "success" for i in pick])
-    mj = [crosscheck.run_mujoco(sc.hand_desc, sc.task_config, sc.objects, e, record=True) for e in eps]
+    mj = [crosscheck.run_mujoco(sc.hand_desc, sc.task_config, sc.objects, e, record=True,
+                                noslip_iterations=sc.noslip_iterations) for e in eps]
     ms = np.array([m["success"] for m in mj], dtype=bool)
-    print(f"{len(eps)} labelled replays ({args.per} Isaac successes, {args.per} failures), profile {args.profile}")
+    print(f"{len(eps)} labelled replays ({args.per} Isaac successes, {args.per} failures), profile {args.profile}, "
+          f"MuJoCo noslip iterations {sc.noslip_iterations}")
     plans = np.stack([e.plan for e in eps])
     lengths = np.array([len(e.plan) for e in eps])
 

@@ -184,9 +184,10 @@ def test_joint_targets_add_the_wrist_offset_couple_and_clamp(cmd):
 # ------------------------------------------------------------------------------------------------------------
 
 
-def toy_scene(**hand_kw) -> xc.MujocoScene:
+def toy_scene(friction: float = 20.0, noslip_iterations: int = xc.NOSLIP_ITERATIONS, **hand_kw) -> xc.MujocoScene:
     hand = toy_hand(**hand_kw)
-    model = xc.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, 20.0)
+    model = xc.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, friction,
+                           noslip_iterations=noslip_iterations)
     return xc.MujocoScene(model, hand, TASK_CONFIG)
 
 
@@ -275,6 +276,45 @@ def test_object_dropped_on_the_table_settles_at_table_top_minus_min_z():
     assert res["settled_pos"][2] == pytest.approx(0.6 - pieces_min_z, abs=2e-4)
     assert res["steps"] == 2 + 120 + 2 * 6
     assert not res["success"] and res["success_step"] == -1
+
+
+def _pushed_box_slide(scene: xc.MujocoScene, press: float, push: float) -> float:
+    """How far the toy scene's 5 cm, 20 g box, settled on the table, slides sideways between 0.5 s and 1 s of
+    being pressed down with ``press`` N and pushed with ``push`` N (m); the hand waits 0.5 m away."""
+    away = np.zeros(3)
+    away[0] = 0.5
+    scene.reset(away)
+    scene.place_object(np.array([0.0, 0.0, 0.6 + 0.025]), np.array([1.0, 0.0, 0.0, 0.0]))
+    for _ in range(60):
+        assert scene.physics_step(away) == ""
+    scene.data.xfrc_applied[scene.obj_body, :3] = [push, 0.0, -press]
+    for _ in range(60):
+        scene.physics_step(away)
+    x0 = scene.object_pose()[0]
+    for _ in range(60):
+        assert scene.physics_step(away) == ""
+    return float(scene.object_pose()[0] - x0)
+
+
+def test_noslip_friction_sticks_where_mujocos_soft_friction_creeps():
+    # Why the cross-check runs MuJoCo's noslip pass (module docstring): pressed with 200 N and pushed with
+    # 100 N, half its friction limit (μ = max(1, 1)), the box must stay put, as in rapier
+    # (engine_contact.rs, friction_sticks_inside_its_cone). MuJoCo's soft friction rows let it creep.
+    assert xc.NOSLIP_ITERATIONS > 0
+    soft = _pushed_box_slide(toy_scene(friction=1.0, noslip_iterations=0), 200.0, 100.0)
+    hard = _pushed_box_slide(toy_scene(friction=1.0), 200.0, 100.0)
+    assert soft > 2e-3, f"soft friction crept only {soft * 1e3:.3f} mm in 0.5 s"
+    assert abs(hard) < 1e-5, f"with noslip the box still slid {hard * 1e3:.4f} mm in 0.5 s"
+    # beyond the limit (1.5x) it slides in both
+    assert _pushed_box_slide(toy_scene(friction=1.0), 200.0, 330.0) > 0.05
+
+
+def test_noslip_iterations_reach_the_model_and_are_checked():
+    assert toy_scene().model.opt.noslip_iterations == xc.NOSLIP_ITERATIONS
+    assert toy_scene(noslip_iterations=0).model.opt.noslip_iterations == 0
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="noslip_iterations"):
+            toy_scene(noslip_iterations=bad)
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -426,8 +466,9 @@ def test_crosscheck_command_on_a_few_episodes(tmp_path, capsys):
     assert args.func(args) == 0
     printed = capsys.readouterr().out
     assert "success agreement:" in printed and "final object position difference" in printed
-    assert "while lifting" in printed
+    assert "while lifting" in printed and f"MuJoCo noslip iterations: {xc.NOSLIP_ITERATIONS}" in printed
     report = json.loads(out.read_text())
+    assert report["mujoco_noslip_iterations"] == xc.NOSLIP_ITERATIONS
     assert report["episodes"] == 3 and len(report["per_episode"]) == 3
     for engine in ("rapier", "mujoco"):
         hold = report["while_lifting"][engine]

@@ -60,6 +60,17 @@ MuJoCo port of the challenge task needed to be stable):
   ``refsafe`` floors the time constant at 2 steps (2.8 ms at 1/720 s); it is left on, for stability.
   No contact margin (MuJoCo 4 holds bodies apart at the margin even with an equal ``gap``): the held
   rule's "touching the hand" (within the task's ``touch_distance``) is measured with ``mj_geomDistance``.
+* Friction that sticks: ``noslip_iterations`` = ``NOSLIP_ITERATIONS`` (10). MuJoCo's friction rows are
+  soft constraints like its normal rows, so a contact well inside its friction cone still slides at a speed
+  proportional to the tangential force ("creep", at the default ``impratio`` = 1): a 20 g box pressed on the
+  table with 200 N and pushed sideways with 100 N, half its friction limit, creeps at about 1 cm/s (5.2 mm
+  in half a second; tested). PhysX's and rapier's Coulomb rows stick there (rapier: engine_contact.rs), and
+  under the replays' kilonewton finger squeeze the creep slides grasped objects out of the fingers (which
+  then reach their targets, where Isaac's stay ≈0.11 rad short). MuJoCo's noslip post-pass re-solves the
+  friction rows without their softness: the box then moves 0.00002 mm (30 sweeps: the same), whereas
+  ``impratio`` = 10 only divides the creep by ten. The cost: MuJoCo runs ≈1.2–1.5× slower ("Speed" in the
+  README), and its outcomes move away from Isaac's labels while they move towards the rapier engine's
+  (README, "Against MuJoCo"; ``--noslip-iterations 0`` gives MuJoCo's soft friction).
 * Table: a fixed box (task-spec §12.1: a 600 kg free box is practically the same), friction from the
   task config; ground plane at z = 0.
 * Object: a free body in the normalised mesh frame (its origin is the challenge's "root"), pieces scaled
@@ -93,6 +104,7 @@ CONTACT_TIMECONST = 0.002  # s, contact solref time constant (fidelity-notes.md)
 CONTACT_DAMPRATIO = 1.0  # critically damped contacts
 CONTACT_IMPEDANCE = 0.99  # solimp d0 = dwidth (fidelity-notes.md)
 CONTACT_IMP_WIDTH = 0.001  # m, solimp transition width (MuJoCo default)
+NOSLIP_ITERATIONS = 10  # MuJoCo noslip sweeps per step: friction that sticks inside its cone (module docstring)
 MIN_LINK_MASS = 1e-3  # kg, floor for massless moving links (task-spec §3.2: MuJoCo rejects massless bodies)
 MIN_LINK_INERTIA = 1e-6  # kg·m², floor for the principal inertia of such links
 PARK_POS = (50.0, 0.0, 1.0)  # m, where the object waits during the reset sync steps: far from the hand
@@ -545,8 +557,10 @@ def _geom_xml(name: str, collider: dict[str, Any], where: str, assets: list[str]
 
 def build_mjcf(hand_desc: dict[str, Any], task_config: dict[str, Any], object_pieces: Sequence[np.ndarray],
                scale: float, rotation: np.ndarray, mass: float, friction: float, *,
-               friction_first_piece_only: bool | None = None, keep_density_inertia: bool | None = None) -> str:
-    """The MJCF text of one episode's scene. See the module docstring for every modelling choice."""
+               friction_first_piece_only: bool | None = None, keep_density_inertia: bool | None = None,
+               noslip_iterations: int = NOSLIP_ITERATIONS) -> str:
+    """The MJCF text of one episode's scene. See the module docstring for every modelling choice;
+    ``noslip_iterations`` 0 is MuJoCo's soft (creeping) friction."""
     spec = HandSpec.parse(hand_desc)
     tp = TaskParams.from_config(task_config)
     if not (math.isfinite(scale) and scale > 0):
@@ -557,6 +571,8 @@ def build_mjcf(hand_desc: dict[str, Any], task_config: dict[str, Any], object_pi
         raise ValueError(f"friction: expected a finite number >= 0, got {friction!r}")
     if len(object_pieces) == 0:
         raise ValueError("object_pieces: empty (an object needs at least one convex piece)")
+    if isinstance(noslip_iterations, bool) or not isinstance(noslip_iterations, int) or noslip_iterations < 0:
+        raise ValueError(f"noslip_iterations: expected an integer >= 0, got {noslip_iterations!r}")
     first_only = tp.friction_first_piece_only if friction_first_piece_only is None else friction_first_piece_only
     keep_inertia = tp.keep_density_inertia if keep_density_inertia is None else keep_density_inertia
     quat_obj = _rotation_wxyz(rotation)
@@ -666,7 +682,7 @@ def build_mjcf(hand_desc: dict[str, Any], task_config: dict[str, Any], object_pi
     contact_section = "  <contact>\n" + "\n".join(pairs) + "\n  </contact>\n" if pairs else ""
     xml = f"""<mujoco model="dexwarp-crosscheck">
   <compiler angle="radian" autolimits="false"/>
-  <option timestep="{_fmt(h)}" integrator="discrete" cone="elliptic" gravity="{_fmt(gx)} {_fmt(gy)} {_fmt(gz)}"/>
+  <option timestep="{_fmt(h)}" integrator="discrete" cone="elliptic" noslip_iterations="{noslip_iterations}" gravity="{_fmt(gx)} {_fmt(gy)} {_fmt(gz)}"/>
   <size memory="64M"/>
   <visual><headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/></visual>
   <default>
@@ -692,18 +708,20 @@ def build_mjcf(hand_desc: dict[str, Any], task_config: dict[str, Any], object_pi
 
 def build_model(hand_desc: dict[str, Any], task_config: dict[str, Any], object_pieces: Sequence[np.ndarray],
                 scale: float, rotation: np.ndarray, mass: float, friction: float, *,
-                friction_first_piece_only: bool | None = None, keep_density_inertia: bool | None = None):
+                friction_first_piece_only: bool | None = None, keep_density_inertia: bool | None = None,
+                noslip_iterations: int = NOSLIP_ITERATIONS):
     """The MuJoCo model of one episode's scene, generated from the rapier engine's own description.
 
     ``hand_desc`` is ``engine.describe_hand()``; ``task_config`` the engine's task configuration (the
     defaults of ``dexwarp_rs.default_task_config()`` with the same overrides, so the profile's quirks come
     with it); ``object_pieces`` the object's convex pieces in the normalised mesh frame (as registered with
     the engine), ``scale``/``rotation``/``mass``/``friction`` the episode's. ``friction_first_piece_only`` and
-    ``keep_density_inertia`` override the config's quirks.
+    ``keep_density_inertia`` override the config's quirks; ``noslip_iterations`` as ``build_mjcf``.
     """
     mujoco = _mujoco()
     xml = build_mjcf(hand_desc, task_config, object_pieces, scale, rotation, mass, friction,
-                     friction_first_piece_only=friction_first_piece_only, keep_density_inertia=keep_density_inertia)
+                     friction_first_piece_only=friction_first_piece_only, keep_density_inertia=keep_density_inertia,
+                     noslip_iterations=noslip_iterations)
     try:
         return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
@@ -1049,6 +1067,7 @@ class Scenario:
     engine_ids: list[int]
     episodes: list[Episode]
     source: str
+    noslip_iterations: int = NOSLIP_ITERATIONS  # the MuJoCo side's friction (module docstring)
 
     def batch(self, episodes: Sequence[Episode] | None = None) -> dict[str, np.ndarray]:
         return episode_batch(self.episodes if episodes is None else episodes, self.engine_ids)
@@ -1057,11 +1076,12 @@ class Scenario:
 def make_scenario(*, hand=None, meshdata=None, trajectories=None, object_names: Sequence[str] | None = None,
                   max_episodes: int = 8, profile: str = "physical", config: dict[str, Any] | None = None,
                   mass: float | None = None, friction: float | None = None,
-                  first_object_only: bool = False) -> Scenario:
+                  first_object_only: bool = False, noslip_iterations: int = NOSLIP_ITERATIONS) -> Scenario:
     """Builds the engine and the episodes. GraspM3 replays when ``trajectories`` and ``meshdata`` are given
     (or found in the data folder, ``paths.graspm3_dir()``), else the built-in shapes with scripted plans.
     ``object_names`` picks objects (default: every object with both files; all built-in shapes);
-    ``first_object_only`` keeps the first of them."""
+    ``first_object_only`` keeps the first of them; ``noslip_iterations`` is the MuJoCo side's (0: MuJoCo's
+    soft friction)."""
     from pathlib import Path
 
     from . import data, objects, paths
@@ -1069,6 +1089,8 @@ def make_scenario(*, hand=None, meshdata=None, trajectories=None, object_names: 
 
     if max_episodes < 1:
         raise ValueError(f"max_episodes: expected >= 1, got {max_episodes}")
+    if isinstance(noslip_iterations, bool) or not isinstance(noslip_iterations, int) or noslip_iterations < 0:
+        raise ValueError(f"noslip_iterations: expected an integer >= 0, got {noslip_iterations!r}")
     if (trajectories is None) != (meshdata is None):
         raise ValueError("--trajectories and --meshdata go together (give both or neither)")
     if trajectories is None:
@@ -1101,7 +1123,8 @@ def make_scenario(*, hand=None, meshdata=None, trajectories=None, object_names: 
     remap = {old: new for new, old in enumerate(used)}
     episodes = [replace(e, object_index=remap[e.object_index]) for e in episodes]
     ids = objs.register(engine)
-    return Scenario(engine, hand_label, engine.describe_hand(), task_config, objs, ids, episodes, source)
+    return Scenario(engine, hand_label, engine.describe_hand(), task_config, objs, ids, episodes, source,
+                    noslip_iterations)
 
 
 def episode_batch(episodes: Sequence[Episode], engine_ids: Sequence[int]) -> dict[str, np.ndarray]:
@@ -1125,19 +1148,20 @@ def episode_batch(episodes: Sequence[Episode], engine_ids: Sequence[int]) -> dic
     }
 
 
-def mujoco_scene(hand_desc: dict[str, Any], task_config: dict[str, Any], objects, episode: Episode) -> MujocoScene:
+def mujoco_scene(hand_desc: dict[str, Any], task_config: dict[str, Any], objects, episode: Episode, *,
+                 noslip_iterations: int = NOSLIP_ITERATIONS) -> MujocoScene:
     """The episode's MuJoCo scene (``objects`` is the ``objects.ObjectSet`` registered with the engine)."""
     model = build_model(hand_desc, task_config, objects.pieces[episode.object_index], episode.scale,
-                        episode.rotation, episode.mass, episode.friction)
+                        episode.rotation, episode.mass, episode.friction, noslip_iterations=noslip_iterations)
     return MujocoScene(model, hand_desc, task_config)
 
 
 def run_mujoco(hand_desc: dict[str, Any], task_config: dict[str, Any], objects, episode: Episode,
-               record: bool = False) -> dict[str, Any]:
+               record: bool = False, *, noslip_iterations: int = NOSLIP_ITERATIONS) -> dict[str, Any]:
     """One episode in MuJoCo."""
     from . import data
 
-    scene = mujoco_scene(hand_desc, task_config, objects, episode)
+    scene = mujoco_scene(hand_desc, task_config, objects, episode, noslip_iterations=noslip_iterations)
     min_z = data.spawn_min_z(objects.surface_points[episode.object_index], episode.rotation, episode.scale)
     return run_episode(scene, episode.reset_command, episode.plan, spawn_min_z=float(min_z),
                        rotation=episode.rotation, record=record)
@@ -1260,11 +1284,13 @@ def run_crosscheck(scenario: Scenario, *, progress: bool = True) -> dict[str, An
     rapier = scenario.engine.rollout(batch, record=np.ones(len(scenario.episodes), dtype=bool))
     mujoco = []
     for episode in tqdm(scenario.episodes, desc="MuJoCo", unit="episode", disable=not progress, file=sys.stderr):
-        mujoco.append(run_mujoco(scenario.hand_desc, scenario.task_config, scenario.objects, episode, record=True))
+        mujoco.append(run_mujoco(scenario.hand_desc, scenario.task_config, scenario.objects, episode, record=True,
+                                 noslip_iterations=scenario.noslip_iterations))
     report = compare([e.label for e in scenario.episodes], rapier, mujoco)
     report["while_lifting"] = lifting_summary(scenario.hand_desc["joints"], batch, rapier, mujoco)
     report.update(source=scenario.source, hand=scenario.hand_label, profile=scenario.task_config.get("profile"),
-                  mujoco_step=scenario.task_config["timing"]["physics_dt"] / MJ_SUBSTEPS)
+                  mujoco_step=scenario.task_config["timing"]["physics_dt"] / MJ_SUBSTEPS,
+                  mujoco_noslip_iterations=scenario.noslip_iterations)
     return report
 
 
@@ -1286,6 +1312,9 @@ def register(subparsers) -> None:
     p.add_argument("--config", help="JSON overrides of the task config, e.g. '{\"contact\": {\"natural_frequency\": 300}}'")
     p.add_argument("--mass", type=float, help="object mass in kg (default: the config's)")
     p.add_argument("--friction", type=float, help="object friction (default: the config's)")
+    p.add_argument("--noslip-iterations", type=int, default=NOSLIP_ITERATIONS, metavar="N",
+                   help=f"MuJoCo noslip sweeps per step (default {NOSLIP_ITERATIONS}: friction that sticks inside its "
+                        "cone, as PhysX's and rapier's; 0: MuJoCo's soft friction, which creeps)")
     p.add_argument("--json", metavar="PATH", help="also write the full report (with every episode) as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
@@ -1299,11 +1328,13 @@ def main(args: argparse.Namespace) -> int:
     try:
         scenario = make_scenario(hand=args.hand, meshdata=args.meshdata, trajectories=args.trajectories,
                                  object_names=names, max_episodes=args.max_episodes, profile=args.profile,
-                                 config=config, mass=args.mass, friction=args.friction)
+                                 config=config, mass=args.mass, friction=args.friction,
+                                 noslip_iterations=args.noslip_iterations)
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise SystemExit(f"dexwarp crosscheck: {exc}") from exc
     report = run_crosscheck(scenario, progress=not args.no_progress)
-    print(f"{report['source']}; hand: {report['hand']}; profile: {report['profile']}")
+    print(f"{report['source']}; hand: {report['hand']}; profile: {report['profile']}; MuJoCo noslip iterations: "
+          f"{report['mujoco_noslip_iterations']}")
     print(format_report(report))
     if args.json:
         from pathlib import Path

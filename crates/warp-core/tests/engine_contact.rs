@@ -189,3 +189,50 @@ fn bare_finger_links_sink_deeper() {
 }
 
 
+
+/// How far a 20 g box resting on a fixed table (friction 1, rule Max) slides while pressed down with `press`
+/// newtons and pushed sideways with `push` newtons, m: over the second of two `half`-second spans (the
+/// first holds the elastic onset); the forces start once the box has settled.
+fn pushed_box_slide(template: &SceneTemplate, press: f32, push: f32, half: f32) -> f64 {
+    let params = *template.integration_parameters();
+    let mut w = PhysicsWorld::new();
+    w.gravity = Vector::new(0.0, 0.0, -9.81);
+    w.integration_parameters = params;
+    let rule = CoefficientCombineRule::Max;
+    w.insert(
+        RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -0.1)),
+        ColliderBuilder::cuboid(0.5, 0.5, 0.1).friction(1.0).friction_combine_rule(rule),
+    );
+    let (bx, _) = w.insert(
+        RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, BOX_HALF)).can_sleep(false),
+        ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF).mass(BOX_MASS).friction(1.0).friction_combine_rule(rule),
+    );
+    let settle = (0.5 / params.dt).round() as usize;
+    for _ in 0..settle {
+        w.step();
+    }
+    w.bodies[bx].add_force(Vector::new(push, 0.0, -press), true);
+    let span = (half / params.dt).round() as usize;
+    for _ in 0..span {
+        w.step();
+    }
+    let x0 = w.bodies[bx].translation().x as f64;
+    for _ in 0..span {
+        w.step();
+    }
+    w.bodies[bx].translation().x as f64 - x0
+}
+
+#[test]
+fn friction_sticks_inside_its_cone() {
+    // The MuJoCo cross-check turns on MuJoCo's noslip pass because MuJoCo's soft friction creeps inside the
+    // cone (test_crosscheck.py); rapier's Coulomb rows must not: pushed at half its friction limit
+    // (μ = 1, 1 N against 2 N + its weight), the box stays put; at 1.5× the limit it slides away.
+    let e = engine_common::engine("{}");
+    let stuck = pushed_box_slide(e.template(), 2.0, 1.0, 0.25);
+    let slides = pushed_box_slide(e.template(), 2.0, 3.3, 0.25);
+    println!("pushed at half the friction limit: {:.5} mm in 0.25 s; at 1.5x: {:.1} mm", stuck * 1e3, slides * 1e3);
+    assert!(stuck.abs() < 1e-5, "the box crept {:.4} mm in 0.25 s inside the friction cone", stuck * 1e3);
+    // 1.1 N net on 20 g: 55 m/s², about 1 m/s after the first 0.25 s
+    assert!(slides > 0.1, "the box moved only {:.3} mm beyond the friction limit", slides * 1e3);
+}
