@@ -444,6 +444,27 @@ def test_compare_counts_agreement_and_position_differences():
     assert "success agreement: 66.7%" in xc.format_report(report)
 
 
+def test_agreement_split_counts_each_group():
+    rec = lambda r, m: {"rapier": {"success": r}, "mujoco": {"success": m}}  # noqa: E731
+    report = {"per_episode": [rec(True, True), rec(True, False), rec(False, False), rec(False, True), rec(True, True)]}
+    split = xc.agreement_split(report, [True, True, False, False, False])
+    assert split["flagged"] == {"episodes": 2, "success_agreement": 0.5}
+    assert split["others"]["episodes"] == 3 and split["others"]["success_agreement"] == pytest.approx(2 / 3)
+    assert np.isnan(xc.agreement_split(report, [False] * 5)["flagged"]["success_agreement"])
+    with pytest.raises(ValueError, match="flags"):
+        xc.agreement_split(report, [True])
+
+
+def test_has_euler_jump_sees_a_rewrapped_angle():
+    plan = np.zeros((5, 12))
+    plan[:, 5] = [3.0, 3.1, -3.1, -3.0, -2.9]  # yaw re-wrapped across ±π: a 6.2 rad step between frames 1 and 2
+    e = xc.Episode("x", 0, 0.1, np.eye(3), np.zeros(12), plan, 0.02, 20.0)
+    assert xc.has_euler_jump(e)
+    smooth = plan.copy()
+    smooth[:, 5] = [3.0, 3.1, 3.18, 3.28, 3.38]  # the same rotation, unwrapped
+    assert not xc.has_euler_jump(xc.Episode("x", 0, 0.1, np.eye(3), np.zeros(12), smooth, 0.02, 20.0))
+
+
 def test_stacked_trace_pads_a_diverged_episode_with_nan():
     full = {"trace_contact": [np.array([1.0, 0.1])] * 4}
     short = {"trace_contact": [np.array([2.0, 0.2])] * 2}  # diverged after 2 rows
@@ -469,6 +490,7 @@ def test_crosscheck_command_on_a_few_episodes(tmp_path, capsys):
     assert "while lifting" in printed and f"MuJoCo noslip iterations: {xc.NOSLIP_ITERATIONS}" in printed
     report = json.loads(out.read_text())
     assert report["mujoco_noslip_iterations"] == xc.NOSLIP_ITERATIONS
+    assert sum(g["episodes"] for g in report["euler_jump_split"].values()) == 3
     assert report["episodes"] == 3 and len(report["per_episode"]) == 3
     for engine in ("rapier", "mujoco"):
         hold = report["while_lifting"][engine]

@@ -1221,6 +1221,26 @@ def compare(labels: Sequence[str], rapier: dict[str, Any], mujoco: Sequence[dict
     }
 
 
+def agreement_split(report: dict[str, Any], flags: Sequence[bool]) -> dict[str, dict[str, float]]:
+    """Success agreement of ``compare``'s per-episode records on the episodes where ``flags`` is true and on
+    the others (NaN for an empty group)."""
+    flags = np.asarray(flags, dtype=bool)
+    if flags.shape != (len(report["per_episode"]),):
+        raise ValueError(f"flags: expected {len(report['per_episode'])} episode flags, got shape {flags.shape}")
+    agree = np.array([e["rapier"]["success"] == e["mujoco"]["success"] for e in report["per_episode"]], dtype=bool)
+    return {name: {"episodes": int(m.sum()), "success_agreement": float(agree[m].mean()) if m.any() else math.nan}
+            for name, m in (("flagged", flags), ("others", ~flags))}
+
+
+def has_euler_jump(episode: Episode) -> bool:
+    """Whether the episode's commands (reset frame, then the plan) change a wrist Euler angle by more than π
+    between two frames: the challenge's re-wrapped replays (task-spec §11.7), where the wrist spins a full turn
+    through the grasp and the outcome hangs on details no two engines share."""
+    from . import data
+
+    return bool(data.euler_jumps(np.vstack([episode.reset_command[None], episode.plan])[None]).any())
+
+
 def stacked_trace(mujoco: Sequence[dict[str, Any]], key: str, rows: int, cols: int) -> np.ndarray:
     """The MuJoCo episodes' recorded ``key`` traces as one (E, rows, cols) array like the engine's, NaN after
     the row where an episode stopped (it diverged)."""
@@ -1265,6 +1285,11 @@ def format_report(report: dict[str, Any]) -> str:
         f"settled height difference [mm]: median {1e3 * sz['median']:.2f}, p90 {1e3 * sz['p90']:.2f}, "
         f"max {1e3 * sz['max']:.2f}",
     ]
+    split = report.get("euler_jump_split")
+    if split and split["flagged"]["episodes"]:
+        j, o = split["flagged"], split["others"]
+        lines.append(f"plans with a 2π Euler jump (re-wrapped replays): {j['episodes']} episodes, success agreement "
+                     f"{j['success_agreement']:.1%}; the other {o['episodes']}: {o['success_agreement']:.1%}")
     lift = report.get("while_lifting")
     if lift:
         r, m = lift["rapier"], lift["mujoco"]
@@ -1277,7 +1302,8 @@ def format_report(report: dict[str, Any]) -> str:
 
 def run_crosscheck(scenario: Scenario, *, progress: bool = True) -> dict[str, Any]:
     """Runs every episode of ``scenario`` in both engines and compares them (``compare``), adding how each
-    engine holds what it lifts (``lifting_summary``)."""
+    engine holds what it lifts (``lifting_summary``) and the agreement on plans with and without a 2π Euler
+    jump (``has_euler_jump``)."""
     from tqdm import tqdm
 
     batch = scenario.batch()
@@ -1288,6 +1314,7 @@ def run_crosscheck(scenario: Scenario, *, progress: bool = True) -> dict[str, An
                                  noslip_iterations=scenario.noslip_iterations))
     report = compare([e.label for e in scenario.episodes], rapier, mujoco)
     report["while_lifting"] = lifting_summary(scenario.hand_desc["joints"], batch, rapier, mujoco)
+    report["euler_jump_split"] = agreement_split(report, [has_euler_jump(e) for e in scenario.episodes])
     report.update(source=scenario.source, hand=scenario.hand_label, profile=scenario.task_config.get("profile"),
                   mujoco_step=scenario.task_config["timing"]["physics_dt"] / MJ_SUBSTEPS,
                   mujoco_noslip_iterations=scenario.noslip_iterations)
