@@ -276,7 +276,8 @@ pub struct ContactConfig {
     /// (replay success 30 % → 50 % at 0.3 m/s, same setting as above; with friction in the push-out pass 1 m/s
     /// reproduced 85.5 % vs 89.2 % under the former 4 × 16 solver, 96.4 % vs 91.6 % under the current one,
     /// README sweep; on all 815 labelled 91.8 % vs 90.0 % in `challenge` but 89.6 % vs 93.6 % in `physical`,
-    /// and 68.3 % vs 70.8 % agreement with MuJoCo: no overall gain); it also sets F_max (struct docs).
+    /// and agreement with MuJoCo 79.2 % vs 78.3 % (68.3 % vs 70.8 % with MuJoCo's soft friction): no overall
+    /// gain); it also sets F_max (struct docs).
     pub max_corrective_velocity: f64,
     /// Rapier's friction model. `simplified` (rapier's default) solves one friction constraint per group
     /// of 4 manifold points plus a twist constraint; `coulomb` one per point. The 815 labelled replays
@@ -327,7 +328,7 @@ pub struct SolverConfig {
     /// rebuilt every substep (28 % of a step, README "Speed"). Labelled GraspM3 replays (815, README "How far
     /// to trust it"), 2 substeps × 32 sweeps against the former 4 × 16: Isaac's known successes reproduced
     /// 90.0 % vs 88.6 % (`challenge`; `physical` 93.6 % vs 91.1 %), agreement with MuJoCo 70.8 % vs 65.8 %
-    /// (120 episodes), 1.37× the speed; 2 × 16 runs 1.7× faster than 4 × 16 and reproduces 88.9 %
+    /// (120 episodes, MuJoCo's soft friction), 1.37× the speed; 2 × 16 runs 1.7× faster than 4 × 16 and reproduces 88.9 %
     /// (`physical` 89.6 %); 1 substep diverged twice as often (8 of 272, sweep).
     pub substeps: usize,
     /// Rapier `num_internal_pgs_iterations` per substep (rapier's default 1). The stiff drives, the light
