@@ -309,6 +309,18 @@ def test_noslip_friction_sticks_where_mujocos_soft_friction_creeps():
     assert _pushed_box_slide(toy_scene(friction=1.0), 200.0, 330.0) > 0.05
 
 
+def test_the_scene_steps_its_models_own_time_step():
+    scene = toy_scene()
+    assert scene.substeps == xc.MJ_SUBSTEPS
+    scene.reset(np.zeros(3))
+    scene.model.opt.timestep /= 2  # a finer MuJoCo step: twice the steps per physics step
+    assert scene.substeps == 2 * xc.MJ_SUBSTEPS
+    assert scene.physics_step(np.zeros(3)) == "" and scene.mj_steps == 2 * xc.MJ_SUBSTEPS
+    scene.model.opt.timestep *= 1.7  # 1/1440 s × 1.7: 7.06 steps per physics step
+    with pytest.raises(ValueError, match="does not divide"):
+        scene.physics_step(np.zeros(3))
+
+
 def test_noslip_iterations_reach_the_model_and_are_checked():
     assert toy_scene().model.opt.noslip_iterations == xc.NOSLIP_ITERATIONS
     assert toy_scene(noslip_iterations=0).model.opt.noslip_iterations == 0

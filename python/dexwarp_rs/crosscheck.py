@@ -64,9 +64,9 @@ MuJoCo port of the challenge task needed to be stable):
   soft constraints like its normal rows, so a contact well inside its friction cone still slides at a speed
   proportional to the tangential force ("creep", at the default ``impratio`` = 1): a 20 g box pressed on the
   table with 200 N and pushed sideways with 100 N, half its friction limit, creeps at about 1 cm/s (5.2 mm
-  in half a second; tested). PhysX's and rapier's Coulomb rows stick there (rapier: engine_contact.rs), and
-  under the replays' kilonewton finger squeeze the creep slides grasped objects out of the fingers (which
-  then reach their targets, where Isaac's stay ≈0.11 rad short). MuJoCo's noslip post-pass re-solves the
+  in half a second; tested). rapier's Coulomb rows stick there (engine_contact.rs), as rigid friction in
+  PhysX is meant to. Under the replays' kilonewton finger squeeze the creep slides grasped objects out of
+  the fingers, which then reach their targets, where Isaac's stay ≈0.11 rad short. MuJoCo's noslip post-pass re-solves the
   friction rows without their softness: the box then moves 0.00002 mm (30 sweeps: the same), whereas
   ``impratio`` = 10 only divides the creep by ten. The cost: MuJoCo runs ≈1.2–1.5× slower ("Speed" in the
   README), and its outcomes move away from Isaac's labels while they move towards the rapier engine's
@@ -302,6 +302,11 @@ def _quat_wxyz(name: str, xyzw: Any) -> np.ndarray:
         raise ValueError(f"{name}: not a unit quaternion (norm {n:.3g})")
     q = q / n
     return np.array([q[3], q[0], q[1], q[2]])
+
+
+def _check_noslip_iterations(value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"noslip_iterations: expected an integer >= 0, got {value!r}")
 
 
 def _fmt(values: Any) -> str:
@@ -571,8 +576,7 @@ def build_mjcf(hand_desc: dict[str, Any], task_config: dict[str, Any], object_pi
         raise ValueError(f"friction: expected a finite number >= 0, got {friction!r}")
     if len(object_pieces) == 0:
         raise ValueError("object_pieces: empty (an object needs at least one convex piece)")
-    if isinstance(noslip_iterations, bool) or not isinstance(noslip_iterations, int) or noslip_iterations < 0:
-        raise ValueError(f"noslip_iterations: expected an integer >= 0, got {noslip_iterations!r}")
+    _check_noslip_iterations(noslip_iterations)
     first_only = tp.friction_first_piece_only if friction_first_piece_only is None else friction_first_piece_only
     keep_inertia = tp.keep_density_inertia if keep_density_inertia is None else keep_density_inertia
     quat_obj = _rotation_wxyz(rotation)
@@ -873,14 +877,26 @@ class MujocoScene:
         d.qvel[self.obj_dadr:self.obj_dadr + 6] = 0.0
         self.mujoco.mj_forward(self.model, self.data)
 
+    @property
+    def substeps(self) -> int:
+        """MuJoCo steps per physics step: the task's ``physics_dt`` over the model's own time step
+        (``MJ_SUBSTEPS`` as built; a caller may refine ``model.opt.timestep`` to a divisor of it)."""
+        ratio = self.params.physics_dt / float(self.model.opt.timestep)
+        n = round(ratio)
+        if n < 1 or abs(ratio - n) > 1e-6 * n:
+            raise ValueError(f"model.opt.timestep {self.model.opt.timestep!r} does not divide the physics step "
+                             f"{self.params.physics_dt!r}")
+        return n
+
     def physics_step(self, targets: np.ndarray) -> str:
-        """One physics step (``MJ_SUBSTEPS`` MuJoCo steps) towards ``targets``; returns "" or why it diverged."""
+        """One physics step (``substeps`` MuJoCo steps) towards ``targets``; returns "" or why it diverged."""
         mujoco = self.mujoco
         m, d = self.model, self.data
         d.ctrl[:] = targets
         kp, kd, fmax = self.kp, self.kd, self.max_force
         clamp = self.params.drive_effort_limits
-        for _ in range(MJ_SUBSTEPS):
+        substeps = self.substeps
+        for _ in range(substeps):
             if clamp:
                 # Effort limit: scale each drive's gains so its force at the current state is at most fmax.
                 tau = kp * (targets - d.qpos[self.qadr]) - kd * d.qvel[self.dadr]
@@ -889,7 +905,7 @@ class MujocoScene:
                 self._bias_p[:] = -kp * s
                 self._bias_d[:] = -kd * s
             mujoco.mj_step(m, d)
-        self.mj_steps += MJ_SUBSTEPS
+        self.mj_steps += substeps
         for name in _WARNINGS_FATAL:
             if d.warning[self._warn_ids[name]].number:
                 return f"MuJoCo warning {name} (auto-reset) at step {self.mj_steps}"
@@ -1089,8 +1105,7 @@ def make_scenario(*, hand=None, meshdata=None, trajectories=None, object_names: 
 
     if max_episodes < 1:
         raise ValueError(f"max_episodes: expected >= 1, got {max_episodes}")
-    if isinstance(noslip_iterations, bool) or not isinstance(noslip_iterations, int) or noslip_iterations < 0:
-        raise ValueError(f"noslip_iterations: expected an integer >= 0, got {noslip_iterations!r}")
+    _check_noslip_iterations(noslip_iterations)
     if (trajectories is None) != (meshdata is None):
         raise ValueError("--trajectories and --meshdata go together (give both or neither)")
     if trajectories is None:
