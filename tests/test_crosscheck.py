@@ -305,6 +305,11 @@ def test_noslip_friction_sticks_where_mujocos_soft_friction_creeps():
     hard = _pushed_box_slide(toy_scene(friction=1.0), 200.0, 100.0)
     assert soft > 2e-3, f"soft friction crept only {soft * 1e3:.3f} mm in 0.5 s"
     assert abs(hard) < 1e-5, f"with noslip the box still slid {hard * 1e3:.4f} mm in 0.5 s"
+    assert abs(_pushed_box_slide(toy_scene(friction=1.0, noslip_iterations=30), 200.0, 100.0)) < 1e-5
+    # the other remedy, stiffer friction rows (impratio 10), only slows the creep, by about its factor
+    stiff = toy_scene(friction=1.0, noslip_iterations=0)
+    stiff.model.opt.impratio = 10.0
+    assert 0.05 * soft < _pushed_box_slide(stiff, 200.0, 100.0) < 0.2 * soft
     # beyond the limit (1.5x) it slides in both
     assert _pushed_box_slide(toy_scene(friction=1.0), 200.0, 330.0) > 0.05
 

@@ -68,7 +68,7 @@ MuJoCo port of the challenge task needed to be stable):
   PhysX is meant to. Under the replays' kilonewton finger squeeze the creep slides grasped objects out of
   the fingers, which then reach their targets, where Isaac's stay ≈0.11 rad short. MuJoCo's noslip post-pass re-solves the
   friction rows without their softness: the box then moves 0.00002 mm (30 sweeps: the same), whereas
-  ``impratio`` = 10 only divides the creep by ten. The cost: MuJoCo runs ≈1.2–1.5× slower ("Speed" in the
+  ``impratio`` = 10 only divides the creep by ten (both tested). The cost: MuJoCo runs ≈1.2–1.5× slower ("Speed" in the
   README), and its outcomes move away from Isaac's labels while they move towards the rapier engine's
   (README, "Against MuJoCo"; ``--noslip-iterations 0`` gives MuJoCo's soft friction).
 * Table: a fixed box (task-spec §12.1: a 600 kg free box is practically the same), friction from the
