@@ -34,6 +34,8 @@ def _timed(fn):
 
 
 def main(argv: list[str] | None = None) -> int:
+    from dexwarp_rs import crosscheck
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=8, help="dexwarp episodes per measurement (default 8)")
     parser.add_argument("--mujoco-episodes", type=int, default=None,
@@ -44,14 +46,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trajectories")
     parser.add_argument("--objects", help="comma-separated object names")
     parser.add_argument("--profile", choices=("physical", "challenge"), default="physical")
-    parser.add_argument("--noslip-iterations", type=int, default=None, metavar="N",
+    parser.add_argument("--noslip-iterations", type=int, default=crosscheck.NOSLIP_ITERATIONS, metavar="N",
                         help="the MuJoCo model's noslip sweeps (default: the cross-check's); MuJoCo is also timed "
                              "with 0, its soft friction")
     parser.add_argument("--config", default="{}", help="JSON task-config overrides for both engines, e.g. "
                         "'{\"solver\": {\"substeps\": 4, \"pgs_iterations\": 16}}'")
     args = parser.parse_args(argv)
-
-    from dexwarp_rs import crosscheck
 
     cores = os.cpu_count() or 1
     threads = [int(t) for t in args.threads.split(",")] if args.threads else list(range(1, cores + 1))
@@ -62,8 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     scenario = crosscheck.make_scenario(hand=args.hand, meshdata=args.meshdata, trajectories=args.trajectories,
                                         object_names=names, max_episodes=max(args.episodes, n_mj),
                                         profile=args.profile, config=json.loads(args.config),
-                                        **({} if args.noslip_iterations is None
-                                           else {"noslip_iterations": args.noslip_iterations}))
+                                        noslip_iterations=args.noslip_iterations)
     episodes = scenario.episodes[: args.episodes]
     batch = scenario.batch(episodes)
     print(f"scenes: {scenario.source}; {len(episodes)} dexwarp / {min(n_mj, len(scenario.episodes))} MuJoCo "
@@ -79,8 +78,6 @@ def main(argv: list[str] | None = None) -> int:
 
     # MuJoCo, one thread, fixed length: the cross-check's model, and with MuJoCo's soft friction (no noslip
     # pass, its cheapest stable configuration: the ratio on the last line is against the faster of the two)
-    from dexwarp_rs import data
-
     mj_eps = scenario.episodes[:n_mj]
     sps_mj = {}
     for noslip in dict.fromkeys((scenario.noslip_iterations, 0)):
@@ -89,9 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         for e in mj_eps:
             scene, tb = _timed(lambda: crosscheck.mujoco_scene(scenario.hand_desc, scenario.task_config,
                                                                scenario.objects, e, noslip_iterations=noslip))
-            min_z = float(data.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale))
-            r, ts = _timed(lambda: crosscheck.run_episode(scene, e.reset_command, e.plan, spawn_min_z=min_z,
-                                                          rotation=e.rotation))
+            r, ts = _timed(lambda: crosscheck.run_scene(scene, scenario.objects, e))
             t_build += tb
             t_sim += ts
             steps_mj += int(r["steps"])

@@ -47,14 +47,11 @@ def main(argv: list[str] | None = None) -> int:
         return res["success"].astype(bool) & (res["status"] == 0)
 
     def mujoco(name: str, timestep_divisor: int = 1, noslip: int = crosscheck.NOSLIP_ITERATIONS) -> np.ndarray:
-        from dexwarp_rs import data
-
         out = []
         for e in tqdm(sc.episodes, desc=f"MuJoCo, {name}", unit="episode", file=sys.stderr):
             scene = crosscheck.mujoco_scene(sc.hand_desc, sc.task_config, sc.objects, e, noslip_iterations=noslip)
             scene.model.opt.timestep /= timestep_divisor
-            min_z = float(data.spawn_min_z(sc.objects.surface_points[e.object_index], e.rotation, e.scale))
-            r = crosscheck.run_episode(scene, e.reset_command, e.plan, spawn_min_z=min_z, rotation=e.rotation)
+            r = crosscheck.run_scene(scene, sc.objects, e)
             out.append(bool(r["success"]) and r["status"] == 0)
         return np.array(out)
 

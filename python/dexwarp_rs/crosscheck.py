@@ -66,11 +66,12 @@ MuJoCo port of the challenge task needed to be stable):
   table with 200 N and pushed sideways with 100 N, half its friction limit, creeps at about 1 cm/s (5.2 mm
   in half a second; tested). rapier's Coulomb rows stick there (engine_contact.rs), as rigid friction in
   PhysX is meant to. Under the replays' kilonewton finger squeeze the creep slides grasped objects out of
-  the fingers, which then reach their targets, where Isaac's stay ≈0.11 rad short. MuJoCo's noslip post-pass re-solves the
-  friction rows without their softness: the box then moves 0.00002 mm (30 sweeps: the same), whereas
-  ``impratio`` = 10 only divides the creep by ten (both tested). The cost: MuJoCo runs ≈1.2–1.5× slower ("Speed" in the
-  README), and its outcomes move away from Isaac's labels while they move towards the rapier engine's
-  (README, "Against MuJoCo"; ``--noslip-iterations 0`` gives MuJoCo's soft friction).
+  the fingers, which then reach their targets, where Isaac's stay ≈0.11 rad short. MuJoCo's noslip
+  post-pass re-solves the friction rows without their softness: the box then moves 0.00002 mm (30 sweeps:
+  the same), whereas ``impratio`` = 10 only divides the creep by ten (both tested). The cost: MuJoCo runs
+  ≈1.2–1.5× slower ("Speed" in the README), and its outcomes move away from Isaac's labels while they move
+  towards the rapier engine's (README, "Against MuJoCo"; ``--noslip-iterations 0`` gives MuJoCo's soft
+  friction).
 * Table: a fixed box (task-spec §12.1: a 600 kg free box is practically the same), friction from the
   task config; ground plane at z = 0.
 * Object: a free body in the normalised mesh frame (its origin is the challenge's "root"), pieces scaled
@@ -1171,15 +1172,20 @@ def mujoco_scene(hand_desc: dict[str, Any], task_config: dict[str, Any], objects
     return MujocoScene(model, hand_desc, task_config)
 
 
-def run_mujoco(hand_desc: dict[str, Any], task_config: dict[str, Any], objects, episode: Episode,
-               record: bool = False, *, noslip_iterations: int = NOSLIP_ITERATIONS) -> dict[str, Any]:
-    """One episode in MuJoCo."""
+def run_scene(scene: MujocoScene, objects, episode: Episode, record: bool = False) -> dict[str, Any]:
+    """``episode`` in its built MuJoCo ``scene`` (``mujoco_scene``, possibly adjusted by the caller)."""
     from . import data
 
-    scene = mujoco_scene(hand_desc, task_config, objects, episode, noslip_iterations=noslip_iterations)
     min_z = data.spawn_min_z(objects.surface_points[episode.object_index], episode.rotation, episode.scale)
     return run_episode(scene, episode.reset_command, episode.plan, spawn_min_z=float(min_z),
                        rotation=episode.rotation, record=record)
+
+
+def run_mujoco(hand_desc: dict[str, Any], task_config: dict[str, Any], objects, episode: Episode,
+               record: bool = False, *, noslip_iterations: int = NOSLIP_ITERATIONS) -> dict[str, Any]:
+    """One episode in MuJoCo."""
+    scene = mujoco_scene(hand_desc, task_config, objects, episode, noslip_iterations=noslip_iterations)
+    return run_scene(scene, objects, episode, record)
 
 
 def _quantiles(x: np.ndarray) -> dict[str, float]:
