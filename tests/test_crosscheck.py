@@ -418,6 +418,26 @@ def test_mujoco_contact_trace_reads_the_hand_object_contacts(scenario):
     assert res["trace_contact"][0].tolist() == [0.0, 0.0]  # after the warm-up the hand is still away
 
 
+def test_mujoco_collides_with_the_engines_object_hulls(scenario):
+    import mujoco
+
+    budget = scenario.task_config["object"]["hull_budget"]
+    for i, oid in enumerate(scenario.engine_ids):
+        hulls = scenario.engine.object_hulls(oid)
+        assert len(scenario.objects.pieces[i]) == len(hulls)
+        for piece, hull in zip(scenario.objects.pieces[i], hulls):
+            np.testing.assert_array_equal(piece, hull)
+            assert len(hull) <= budget
+    e = scenario.episodes[0]
+    model = xc.mujoco_scene(scenario.hand_desc, scenario.task_config, scenario.objects, e).model
+    for k, hull in enumerate(scenario.objects.pieces[e.object_index]):
+        m = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MESH, f"object/{k}")
+        # MuJoCo keeps the given hull whole: no vertex dropped by maxhullvert, none inside its own hull
+        assert model.mesh_vertnum[m] == len(hull)
+        graph_vertnum = model.mesh_graph[model.mesh_graphadr[m]]
+        assert graph_vertnum == len(hull)
+
+
 def test_object_dropped_on_the_table_settles_at_the_rapier_height(scenario):
     episodes = [xc.Episode(e.label, e.object_index, e.scale, e.rotation, _far_reset(e), e.plan[:1], e.mass,
                            e.friction) for e in scenario.episodes]

@@ -184,6 +184,30 @@ def test_describe_hand_is_the_simulated_hand(engine):
     assert {j["max_force"] for j in h["joints"]} == {1000.0, 500.0}
 
 
+def test_object_hulls_are_the_simulated_pieces():
+    """The engine hands back each piece as it simulates it: a fitting hull unchanged, a larger one cut down to
+    ``object.hull_budget`` of its own vertices that still spans it (the farthest input point within a few %)."""
+    e, _ = engine_mod.make_engine(None, {"object": {"hull_budget": 16}})
+    rng = np.random.default_rng(3)
+    ball = rng.normal(size=(400, 3))
+    ball /= np.linalg.norm(ball, axis=1, keepdims=True)
+    interior = 0.2 * ball[:50]  # inside points never survive as hull vertices
+    oid = e.register_object("box+ball", [box_corners(), np.vstack([ball, interior])], box_corners())
+    box, sphere = e.object_hulls(oid)
+    assert sorted(map(tuple, box)) == sorted(map(tuple, box_corners()))
+    assert sphere.shape[1] == 3 and 4 <= len(sphere) <= 16
+    # every hull vertex is one of the given surface points (a subset: the hull is contained in the piece)
+    dist = np.linalg.norm(sphere[:, None] - ball[None], axis=2).min(axis=1)
+    assert dist.max() < 1e-12
+    # a 16-vertex hull of the unit sphere still reaches most of it: every direction's support ≥ 0.6
+    support = (ball @ sphere.T).max(axis=1)
+    assert support.min() > 0.6
+    with pytest.raises(ValueError, match="object_id"):
+        e.object_hulls(1)
+    with pytest.raises(ValueError, match="object_id"):
+        e.object_hulls(-1)
+
+
 def test_rollout_releases_the_gil(engine):
     batch = make_batch(lengths=(40,) * 6, xs=np.linspace(-0.03, 0.03, 6)).as_dict()
     done = threading.Event()

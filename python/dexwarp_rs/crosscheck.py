@@ -43,10 +43,10 @@ MuJoCo port of the challenge task needed to be stable):
 * Colliders: hull points → one mesh asset per hull (MuJoCo collides with the convex hull of a mesh's
   vertices). The hand's hulls arrive already simplified by the engine, so ``maxhullvert`` stays unlimited
   and the hull is the engine's; boxes, capsules (along z in both engines) and spheres map to MuJoCo
-  primitives. Object pieces arrive as registered (raw CoACD pieces); the engine simplifies each to
-  ``object.hull_budget`` vertices at registration, which MuJoCo approximates with ``maxhullvert`` = that
-  budget (its own simplification, not the engine's: a small geometric difference that goes away once the
-  engine exposes its simplified object hulls).
+  primitives. Object pieces arrive as simulated: ``make_scenario`` passes the engine's own hulls
+  (``engine.object_hulls``, each CoACD piece hulled and simplified to ``object.hull_budget`` vertices at
+  registration), so both engines collide with the same polytopes and sum the same mass properties.
+  ``maxhullvert`` = that budget only bounds MuJoCo's hull of raw pieces a caller passes directly.
 * Contact filtering by contype/conaffinity bits: the hand touches the object only (no hand–table, no
   hand–hand, task-spec §3.1); the object touches the hand, the table and the ground.
 * Friction: MuJoCo combines two geoms' friction by the maximum, rapier with the configured combine rule.
@@ -1074,7 +1074,8 @@ def builtin_episodes(objects, max_episodes: int, *, mass: float, friction: float
 @dataclass
 class Scenario:
     """The same episodes for both engines: the rapier engine with its objects registered, its hand description
-    and effective task config, the object set and the episodes."""
+    and effective task config, the object set as the engine simulates it (``simulated_objects``) and the
+    episodes."""
 
     engine: Any
     hand_label: str
@@ -1139,8 +1140,18 @@ def make_scenario(*, hand=None, meshdata=None, trajectories=None, object_names: 
     remap = {old: new for new, old in enumerate(used)}
     episodes = [replace(e, object_index=remap[e.object_index]) for e in episodes]
     ids = objs.register(engine)
-    return Scenario(engine, hand_label, engine.describe_hand(), task_config, objs, ids, episodes, source,
-                    noslip_iterations)
+    return Scenario(engine, hand_label, engine.describe_hand(), task_config, simulated_objects(engine, objs, ids),
+                    ids, episodes, source, noslip_iterations)
+
+
+def simulated_objects(engine, objs, ids: Sequence[int]):
+    """``objs`` (an ``objects.ObjectSet`` registered with ``engine`` under ``ids``) with each object's pieces
+    replaced by the hulls the engine simulates (``engine.object_hulls``: simplified to ``object.hull_budget``),
+    so MuJoCo collides with the same geometry and sums the same mass properties."""
+    from . import objects
+
+    hulls = tuple(tuple(engine.object_hulls(i)) for i in ids)
+    return objects.ObjectSet(objs.names, hulls, objs.surface_points, objs.source, objs.file_scale)
 
 
 def episode_batch(episodes: Sequence[Episode], engine_ids: Sequence[int]) -> dict[str, np.ndarray]:

@@ -224,6 +224,18 @@ impl PyEngine {
         self.read().objects().names()
     }
 
+    /// The convex pieces of object `object_id` as simulated: a list of (V_i, 3) hull-vertex arrays
+    /// (simplified to `object.hull_budget`, normalised mesh frame).
+    fn object_hulls<'py>(&self, py: Python<'py>, object_id: i64) -> PyResult<Bound<'py, PyList>> {
+        let id = usize::try_from(object_id).map_err(|_| arg("object_id", format!("must be >= 0, got {object_id}")))?;
+        let hulls = guard("object_hulls", || self.read().object_hulls(id))?;
+        let arrays = hulls
+            .into_iter()
+            .map(|h| array(py, &[h.len(), 3], h.iter().flat_map(|p| [p.x, p.y, p.z]).collect()))
+            .collect::<PyResult<Vec<_>>>()?;
+        PyList::new(py, arrays)
+    }
+
     /// The hand exactly as simulated (links, joints, colliders; docs/architecture.md).
     fn describe_hand<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let json = serde_json::to_string(&self.read().describe_hand()).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;

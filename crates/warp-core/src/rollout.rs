@@ -243,6 +243,13 @@ impl Engine {
         self.objects.register(name, pieces, surface_points, budget)
     }
 
+    /// The convex pieces of object `id` exactly as simulated: each piece's hull vertices after simplification
+    /// to `config.object.hull_budget` (normalised mesh frame, unscaled), so another engine can collide with
+    /// the same geometry and sum the same mass properties.
+    pub fn object_hulls(&self, id: usize) -> Result<Vec<Vec<nalgebra::Point3<f64>>>> {
+        Ok(self.objects.get(id, "object_id")?.pieces.iter().map(|p| p.hull.points().to_vec()).collect())
+    }
+
     /// The hand exactly as simulated (docs/architecture.md `describe_hand()`).
     pub fn describe_hand(&self) -> HandDescription {
         let s = &self.config().scene;
