@@ -276,8 +276,9 @@ pub struct ContactConfig {
     /// (replay success 30 % → 50 % at 0.3 m/s, same setting as above; with friction in the push-out pass 1 m/s
     /// reproduced 85.5 % vs 89.2 % under the former 4 × 16 solver, 96.4 % vs 91.6 % under the current one,
     /// README sweep; on all 815 labelled 91.8 % vs 90.0 % in `challenge` but 89.6 % vs 93.6 % in `physical`,
-    /// and agreement with MuJoCo 79.2 % vs 78.3 % (68.3 % vs 70.8 % with MuJoCo's soft friction): no overall
-    /// gain); it also sets F_max (struct docs).
+    /// and agreement with the noslip MuJoCo on all 1854 86.6 % vs 85.1 % `physical`, 83.6 % vs 82.5 %
+    /// `challenge`; kept at 0.3 because the shipped demo and weights were made with it, README); it also sets
+    /// F_max (struct docs).
     pub max_corrective_velocity: f64,
     /// Rapier's friction model. `simplified` (rapier's default) solves one friction constraint per group
     /// of 4 manifold points plus a twist constraint; `coulomb` one per point. The 815 labelled replays
