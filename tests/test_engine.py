@@ -186,7 +186,8 @@ def test_describe_hand_is_the_simulated_hand(engine):
 
 def test_object_hulls_are_the_simulated_pieces():
     """The engine hands back each piece as it simulates it: a fitting hull unchanged, a larger one cut down to
-    ``object.hull_budget`` of its own vertices that still spans it (the farthest input point within a few %)."""
+    ``object.hull_budget`` of its own vertices that still spans it (support ≥ 0.6 of the sphere's in every
+    sampled direction)."""
     e, _ = engine_mod.make_engine(None, {"object": {"hull_budget": 16}})
     rng = np.random.default_rng(3)
     ball = rng.normal(size=(400, 3))
