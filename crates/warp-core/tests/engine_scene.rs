@@ -189,3 +189,35 @@ fn the_hand_passes_through_the_table() {
     assert!(s.palm_pose().translation.z < 0.6, "the palm went below the table top");
     assert!(worst < 1e-4, "wrist z error {worst:.2e} m while inside the table");
 }
+
+#[test]
+fn object_hulls_are_the_simulated_pieces_within_the_budget() {
+    use nalgebra::Point3;
+    use warp_core::mesh::ConvexHull;
+
+    let mut e = engine(r#"{"object": {"hull_budget": 16}}"#);
+    let corners = box_corners([0.0; 3], [0.03, 0.02, 0.01]);
+    // 300 points on the unit sphere (Fibonacci lattice): far more than the budget
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let sphere: Vec<Point3<f64>> = (0..300)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / 300.0;
+            let r = (1.0 - z * z).sqrt();
+            Point3::new(r * (golden * i as f64).cos(), r * (golden * i as f64).sin(), z)
+        })
+        .collect();
+    let id = e.register_object("box+ball", &[corners.clone(), sphere.clone()], &corners).unwrap();
+    let hulls = e.object_hulls(id).unwrap();
+    assert_eq!(hulls.len(), 2);
+    // a piece within the budget comes back as its own hull: the box's 8 corners
+    assert_eq!(hulls[0].len(), 8);
+    assert!(hulls[0].iter().all(|p| corners.contains(p)), "{:?}", hulls[0]);
+    // a larger one is cut to the budget, from its own points, and still fills most of the ball
+    assert!(hulls[1].len() <= 16 && hulls[1].len() >= 4, "{}", hulls[1].len());
+    assert!(hulls[1].iter().all(|p| sphere.contains(p)));
+    let (volume, _, _) = ConvexHull::new(&hulls[1]).unwrap().mass_properties(1.0).unwrap();
+    let ball = 4.0 / 3.0 * std::f64::consts::PI;
+    assert!(volume > 0.5 * ball && volume < ball, "{volume}");
+    let err = e.object_hulls(id + 1).unwrap_err().to_string();
+    assert!(err.contains("object_id"), "{err}");
+}
