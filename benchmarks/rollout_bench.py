@@ -84,8 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         t_build = t_sim = 0.0
         steps_mj = substeps_mj = 0
         for e in mj_eps:
-            scene, tb = _timed(lambda: crosscheck.mujoco_scene(scenario.hand_desc, scenario.task_config,
-                                                               scenario.objects, e, noslip_iterations=noslip))
+            scene, tb = _timed(lambda: scenario.mujoco_scene(e, noslip_iterations=noslip))
             r, ts = _timed(lambda: crosscheck.run_scene(scene, scenario.objects, e))
             t_build += tb
             t_sim += ts

@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     def mujoco(name: str, timestep_divisor: int = 1, noslip: int = crosscheck.NOSLIP_ITERATIONS) -> np.ndarray:
         out = []
         for e in tqdm(sc.episodes, desc=f"MuJoCo, {name}", unit="episode", file=sys.stderr):
-            scene = crosscheck.mujoco_scene(sc.hand_desc, sc.task_config, sc.objects, e, noslip_iterations=noslip)
+            scene = sc.mujoco_scene(e, noslip_iterations=noslip)
             scene.model.opt.timestep /= timestep_divisor
             r = crosscheck.run_scene(scene, sc.objects, e)
             out.append(bool(r["success"]) and r["status"] == 0)

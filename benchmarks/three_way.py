@@ -44,8 +44,7 @@ def main() -> None:
     pick = sorted(rng.choice(succ, args.per, replace=False).tolist() + rng.choice(fail, args.per, replace=False).tolist())
     eps = [sc.episodes[i] for i in pick]
     isaac = np.array([lab[i] == "success" for i in pick])
-    mj = [crosscheck.run_mujoco(sc.hand_desc, sc.task_config, sc.objects, e, record=True,
-                                noslip_iterations=sc.noslip_iterations) for e in eps]
+    mj = [sc.run_mujoco(e, record=True) for e in eps]
     ms = np.array([m["success"] for m in mj], dtype=bool)
     print(f"{len(eps)} labelled replays ({args.per} Isaac successes, {args.per} failures), profile {args.profile}, "
           f"MuJoCo noslip iterations {sc.noslip_iterations}")

@@ -379,7 +379,7 @@ def test_mujoco_wrist_tracks_its_targets_in_free_space(scenario):
     plan[:, 0] += 0.10 * ramp
     plan[:, 2] += 0.05 * ramp
     plan[:, 5] += 0.3 * ramp
-    scene = xc.mujoco_scene(scenario.hand_desc, scenario.task_config, scenario.objects, e)
+    scene = scenario.mujoco_scene(e)
     res = xc.run_episode(scene, reset, plan, spawn_min_z=-0.05, rotation=e.rotation, record=True)
     assert res["status"] == 0 and not res["warnings"], res
     assert np.all(res["trace_contact"] == 0)  # the hand never touches the object: no force, no penetration
@@ -399,7 +399,7 @@ def test_mujoco_contact_trace_reads_the_hand_object_contacts(scenario):
     from dexwarp_rs import data
 
     e = scenario.episodes[1]  # the bowl, trajectory 0: the fingers close on it by plan frame 31
-    scene = xc.mujoco_scene(scenario.hand_desc, scenario.task_config, scenario.objects, e)
+    scene = scenario.mujoco_scene(e)
     min_z = float(data.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale))
     res = xc.run_episode(scene, e.reset_command, e.plan[:31], spawn_min_z=min_z, rotation=e.rotation, record=True)
     force, depth = res["trace_contact"][-1]
@@ -429,7 +429,7 @@ def test_mujoco_collides_with_the_engines_object_hulls(scenario):
             np.testing.assert_array_equal(piece, hull)
             assert len(hull) <= budget
     e = scenario.episodes[0]
-    model = xc.mujoco_scene(scenario.hand_desc, scenario.task_config, scenario.objects, e).model
+    model = scenario.mujoco_scene(e).model
     for k, hull in enumerate(scenario.objects.pieces[e.object_index]):
         m = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MESH, f"object/{k}")
         # MuJoCo keeps the given hull whole: no vertex dropped by maxhullvert, none inside its own hull
@@ -443,7 +443,7 @@ def test_object_dropped_on_the_table_settles_at_the_rapier_height(scenario):
                            e.friction) for e in scenario.episodes]
     rapier = scenario.engine.rollout(scenario.batch(episodes))
     for i, e in enumerate(episodes):
-        res = xc.run_mujoco(scenario.hand_desc, scenario.task_config, scenario.objects, e)
+        res = scenario.run_mujoco(e)
         assert res["status"] == 0, res["status_reason"]
         dz = abs(res["settled_pos"][2] - rapier["settled_pos"][i][2])
         assert dz < 0.002, (e.label, dz)

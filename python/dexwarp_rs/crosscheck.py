@@ -1090,6 +1090,15 @@ class Scenario:
     def batch(self, episodes: Sequence[Episode] | None = None) -> dict[str, np.ndarray]:
         return episode_batch(self.episodes if episodes is None else episodes, self.engine_ids)
 
+    def mujoco_scene(self, episode: Episode, noslip_iterations: int | None = None) -> MujocoScene:
+        """``episode``'s MuJoCo scene (``mujoco_scene``), with the scenario's noslip sweeps unless given."""
+        noslip = self.noslip_iterations if noslip_iterations is None else noslip_iterations
+        return mujoco_scene(self.hand_desc, self.task_config, self.objects, episode, noslip_iterations=noslip)
+
+    def run_mujoco(self, episode: Episode, record: bool = False) -> dict[str, Any]:
+        """``episode`` in the scenario's MuJoCo model: ``run_episode``'s result dict."""
+        return run_scene(self.mujoco_scene(episode), self.objects, episode, record)
+
 
 def make_scenario(*, hand=None, meshdata=None, trajectories=None, object_names: Sequence[str] | None = None,
                   max_episodes: int = 8, profile: str = "physical", config: dict[str, Any] | None = None,
@@ -1190,13 +1199,6 @@ def run_scene(scene: MujocoScene, objects, episode: Episode, record: bool = Fals
     min_z = data.spawn_min_z(objects.surface_points[episode.object_index], episode.rotation, episode.scale)
     return run_episode(scene, episode.reset_command, episode.plan, spawn_min_z=float(min_z),
                        rotation=episode.rotation, record=record)
-
-
-def run_mujoco(hand_desc: dict[str, Any], task_config: dict[str, Any], objects, episode: Episode,
-               record: bool = False, *, noslip_iterations: int = NOSLIP_ITERATIONS) -> dict[str, Any]:
-    """One episode in MuJoCo."""
-    scene = mujoco_scene(hand_desc, task_config, objects, episode, noslip_iterations=noslip_iterations)
-    return run_scene(scene, objects, episode, record)
 
 
 def _quantiles(x: np.ndarray) -> dict[str, float]:
@@ -1342,8 +1344,7 @@ def run_crosscheck(scenario: Scenario, *, progress: bool = True) -> dict[str, An
     rapier = scenario.engine.rollout(batch, record=np.ones(len(scenario.episodes), dtype=bool))
     mujoco = []
     for episode in tqdm(scenario.episodes, desc="MuJoCo", unit="episode", disable=not progress, file=sys.stderr):
-        mujoco.append(run_mujoco(scenario.hand_desc, scenario.task_config, scenario.objects, episode, record=True,
-                                 noslip_iterations=scenario.noslip_iterations))
+        mujoco.append(scenario.run_mujoco(episode, record=True))
     report = compare([e.label for e in scenario.episodes], rapier, mujoco)
     report["while_lifting"] = lifting_summary(scenario.hand_desc["joints"], batch, rapier, mujoco)
     report["euler_jump_split"] = agreement_split(report, [has_euler_jump(e) for e in scenario.episodes])

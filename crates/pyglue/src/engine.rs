@@ -227,7 +227,7 @@ impl PyEngine {
     /// The convex pieces of object `object_id` as simulated: a list of (V_i, 3) hull-vertex arrays
     /// (simplified to `object.hull_budget`, normalised mesh frame).
     fn object_hulls<'py>(&self, py: Python<'py>, object_id: i64) -> PyResult<Bound<'py, PyList>> {
-        let id = usize::try_from(object_id).map_err(|_| arg("object_id", format!("must be >= 0, got {object_id}")))?;
+        let id = usize::try_from(object_id).map_err(|_| arg("object_id", format!("must be ≥ 0, got {object_id}")))?;
         let hulls = guard("object_hulls", || self.read().object_hulls(id))?;
         let arrays = hulls
             .into_iter()

@@ -188,8 +188,6 @@ fn bare_finger_links_sink_deeper() {
     assert!(bare.penetration < 2e-2, "5 g pads sink {:.2} mm", bare.penetration * 1e3);
 }
 
-
-
 /// How far a 20 g box resting on a fixed table (friction 1, rule Max) slides while pressed down with `press`
 /// newtons and pushed sideways with `push` newtons, m: over the second of two `half`-second spans (the
 /// first holds the elastic onset); the forces start once the box has settled.
