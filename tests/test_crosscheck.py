@@ -541,3 +541,66 @@ def test_crosscheck_command_on_a_few_episodes(tmp_path, capsys):
         assert ep["mujoco"]["warnings"] == {}
         # every episode starts from the same settled object in both engines
         assert ep["settled_dz"] is not None and ep["settled_dz"] < 0.002
+
+
+def test_mujoco_cache_returns_what_a_fresh_run_gives_and_keys_on_what_mujoco_reads(scenario, tmp_path):
+    from dexwarp_rs.mujoco_cache import MujocoCache
+
+    cache = MujocoCache(tmp_path / "mj")
+    episode = scenario.episodes[0]
+    key = cache.key(scenario, episode, record=True)
+    assert cache.get(key) is None and cache.misses == 1
+    fresh = scenario.run_mujoco(episode, record=True)
+    cache.put(key, fresh)
+    back = cache.get(key)
+    assert cache.hits == 1 and set(back) == set(fresh)
+    for name, value in fresh.items():
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(back[name], value, err_msg=name)
+        else:
+            assert back[name] == value and type(back[name]) is type(value), name
+    # rapier-only settings leave the key alone; what MuJoCo reads changes it
+    rapier_only = xc.make_scenario(object_names=[BOTTLE, BOWL], max_episodes=1,
+                                   config={"contact": {"natural_frequency": 60.0}, "solver": {"pgs_iterations": 8}})
+    assert cache.key(rapier_only, rapier_only.episodes[0], record=True) == key
+    assert cache.key(scenario, episode, record=False) != key
+    assert cache.key(scenario, scenario.episodes[2], record=True) != key  # the bottle's next trajectory
+    for config in ({"object": {"default_friction": 5.0}}, {"timing": {"warmup_steps": 60}},
+                   {"hand_model": {"finger_drive": {"armature": 0.002}}}):
+        other = xc.make_scenario(object_names=[BOTTLE, BOWL], max_episodes=1, config=config)
+        assert cache.key(other, other.episodes[0], record=True) != key, config
+    softer = xc.make_scenario(object_names=[BOTTLE, BOWL], max_episodes=1, noslip_iterations=0)
+    assert cache.key(softer, softer.episodes[0], record=True) != key
+
+
+def test_an_unreadable_mujoco_cache_entry_is_run_again(scenario, tmp_path):
+    from dexwarp_rs.mujoco_cache import MujocoCache
+
+    cache = MujocoCache(tmp_path / "mj")
+    key = cache.key(scenario, scenario.episodes[0], record=True)
+    cache.path(key).write_bytes(b"not an npz")
+    with pytest.warns(UserWarning, match=key):
+        assert cache.get(key) is None
+    (tmp_path / "file").write_text("")
+    with pytest.raises(NotADirectoryError, match="file"):
+        MujocoCache(tmp_path / "file")
+
+
+def test_crosscheck_command_reuses_its_mujoco_cache(tmp_path, capsys):
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    xc.register(parser.add_subparsers())
+    reports = []
+    for run, config in enumerate(("{}", '{"solver": {"pgs_iterations": 16}}', "{}")):
+        out = tmp_path / f"report{run}.json"
+        args = parser.parse_args(["crosscheck", "--objects", BOTTLE, "--max-episodes", "2", "--json", str(out),
+                                  "--no-progress", "--config", config, "--mujoco-cache", str(tmp_path / "mj")])
+        assert args.func(args) == 0
+        reports.append(json.loads(out.read_text()))
+    assert "MuJoCo cache" in capsys.readouterr().out
+    assert [r["mujoco_cache"]["run"] for r in reports] == [2, 0, 0]
+    assert [r["mujoco_cache"]["reused"] for r in reports] == [0, 2, 2]
+    first, _, again = (dict(r, mujoco_cache=None) for r in reports)
+    assert again == first  # a reused MuJoCo run reports exactly what the fresh one did
+    assert [e["mujoco"] for e in reports[1]["per_episode"]] == [e["mujoco"] for e in first["per_episode"]]

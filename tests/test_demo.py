@@ -192,6 +192,8 @@ def test_trace_fidelity_against_isaac_height_traces():
     t = replay.trace_fidelity(rs, res, traces)
     assert t["episodes"] == 2 and t["reproduced"] == 0.5
     assert t["height_rms_m"]["median_on_reproduced"] == pytest.approx(0.001)
+    assert t["height_rms_m"]["share_within_2cm_on_reproduced"] == 1.0
+    assert t["isaac_drops_after_lift"] == {"reproduced": 0, "reproduced_off_2cm": 0, "reproduced_off_2cm_all": 0}
     assert t["settled_abs_err_m"]["share_within_2mm"] == 1.0
     assert t["first_frame_off_by_1cm"]["reproduced"] == {"quartiles": [70.0, 70.0, 70.0], "episodes": 1}
     assert t["first_frame_off_by_1cm"]["missed"]["quartiles"] == [float(first_off)] * 3 and 35 < first_off < 40
@@ -201,6 +203,33 @@ def test_trace_fidelity_against_isaac_height_traces():
     t = replay.trace_fidelity(rs, res, traces)
     assert t["first_frame_off_by_1cm"]["missed"]["quartiles"] == [20.0] * 3
     assert t["height_rms_m"]["diverged"] == 1 and t["height_rms_m"]["median"] == pytest.approx(0.001)
+
+
+def test_trace_fidelity_separates_objects_isaac_drops_after_lifting():
+    from types import SimpleNamespace
+
+    frames = 70
+    lift = np.full(frames, 0.65)
+    lift[35:] += 0.3 * np.linspace(0, 1, frames - 35)
+    dropped = lift.copy()
+    dropped[60:] = 0.65  # Isaac lifts 0.22 m (success latched), then drops it at frame 60
+    lagging = lift.copy()
+    lagging[35:] -= 0.1 * np.linspace(0, 1, frames - 35)  # Isaac's object slides 10 cm down in the hand
+    rs = replay.ReplaySet(["a", "a", "a"], np.array([0, 1, 2]), None)
+    pose = np.zeros((3, frames, 7))
+    pose[:, :, 2] = lift  # dexwarp lifts all three the whole way
+    res = {"trace_index": np.array([0, 1, 2]), "trace_obj_pose": pose, "success": np.array([True, True, True]),
+           "settled_pos": np.tile([0.0, 0.0, 0.65], (3, 1))}
+    traces = {("a", 0): SimpleNamespace(object_z=lift, settled_z=0.65),
+              ("a", 1): SimpleNamespace(object_z=dropped, settled_z=0.65),
+              ("a", 2): SimpleNamespace(object_z=lagging, settled_z=0.65)}
+    t = replay.trace_fidelity(rs, res, traces)
+    rms = [np.sqrt(np.mean((lift - z) ** 2)) for z in (lift, dropped, lagging)]
+    assert rms[0] == 0 and rms[1] > 0.02 and rms[2] > 0.02
+    assert t["height_rms_m"]["share_within_2cm_on_reproduced"] == pytest.approx(1 / 3)
+    # up to Isaac's peak the dropped one matches exactly; the lagging one is off before its peak too
+    assert t["height_rms_m"]["share_within_2cm_to_isaac_peak_on_reproduced"] == pytest.approx(2 / 3)
+    assert t["isaac_drops_after_lift"] == {"reproduced": 1, "reproduced_off_2cm": 1, "reproduced_off_2cm_all": 2}
 
 
 def test_hold_metrics_on_synthetic_traces():

@@ -1334,23 +1334,32 @@ def format_report(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def run_crosscheck(scenario: Scenario, *, progress: bool = True) -> dict[str, Any]:
+def run_crosscheck(scenario: Scenario, *, progress: bool = True, cache=None) -> dict[str, Any]:
     """Runs every episode of ``scenario`` in both engines and compares them (``compare``), adding how each
     engine holds what it lifts (``lifting_summary``) and the agreement on plans with and without a 2π Euler
-    jump (``has_euler_jump``)."""
+    jump (``has_euler_jump``). ``cache`` (a ``mujoco_cache.MujocoCache``) reuses MuJoCo episodes already run
+    with the same inputs and stores the others."""
     from tqdm import tqdm
 
     batch = scenario.batch()
     rapier = scenario.engine.rollout(batch, record=np.ones(len(scenario.episodes), dtype=bool))
     mujoco = []
     for episode in tqdm(scenario.episodes, desc="MuJoCo", unit="episode", disable=not progress, file=sys.stderr):
-        mujoco.append(scenario.run_mujoco(episode, record=True))
+        key = cache.key(scenario, episode, record=True) if cache is not None else None
+        result = cache.get(key) if cache is not None else None
+        if result is None:
+            result = scenario.run_mujoco(episode, record=True)
+            if cache is not None:
+                cache.put(key, result)
+        mujoco.append(result)
     report = compare([e.label for e in scenario.episodes], rapier, mujoco)
     report["while_lifting"] = lifting_summary(scenario.hand_desc["joints"], batch, rapier, mujoco)
     report["euler_jump_split"] = agreement_split(report, [has_euler_jump(e) for e in scenario.episodes])
     report.update(source=scenario.source, hand=scenario.hand_label, profile=scenario.task_config.get("profile"),
                   mujoco_step=scenario.task_config["timing"]["physics_dt"] / MJ_SUBSTEPS,
                   mujoco_noslip_iterations=scenario.noslip_iterations)
+    if cache is not None:
+        report["mujoco_cache"] = {"folder": str(cache.folder), "reused": cache.hits, "run": cache.misses}
     return report
 
 
@@ -1375,6 +1384,9 @@ def register(subparsers) -> None:
     p.add_argument("--noslip-iterations", type=int, default=NOSLIP_ITERATIONS, metavar="N",
                    help=f"MuJoCo noslip sweeps per step (default {NOSLIP_ITERATIONS}: friction that sticks inside its "
                         "cone, as PhysX's and rapier's; 0: MuJoCo's soft friction, which creeps)")
+    p.add_argument("--mujoco-cache", metavar="DIR",
+                   help="reuse MuJoCo episodes run before with exactly the same model, plan and task parameters "
+                        "(and store new ones): a sweep of rapier-only settings (contact, solver) runs MuJoCo once")
     p.add_argument("--json", metavar="PATH", help="also write the full report (with every episode) as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
@@ -1392,9 +1404,20 @@ def main(args: argparse.Namespace) -> int:
                                  noslip_iterations=args.noslip_iterations)
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise SystemExit(f"dexwarp crosscheck: {exc}") from exc
-    report = run_crosscheck(scenario, progress=not args.no_progress)
+    cache = None
+    if args.mujoco_cache:
+        from .mujoco_cache import MujocoCache
+
+        try:
+            cache = MujocoCache(args.mujoco_cache)
+        except OSError as exc:
+            raise SystemExit(f"dexwarp crosscheck: {exc}") from exc
+    report = run_crosscheck(scenario, progress=not args.no_progress, cache=cache)
     print(f"{report['source']}; hand: {report['hand']}; profile: {report['profile']}; MuJoCo noslip iterations: "
           f"{report['mujoco_noslip_iterations']}")
+    if cache is not None:
+        c = report["mujoco_cache"]
+        print(f"MuJoCo cache {c['folder']}: {c['reused']} episodes reused, {c['run']} run")
     print(format_report(report))
     if args.json:
         from pathlib import Path

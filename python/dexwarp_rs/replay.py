@@ -69,14 +69,22 @@ def confusion(ours: np.ndarray, labels: list[str | None]) -> dict[str, Any]:
 
 
 DIVERGENCE_M = 0.01  # a height trace "parts" from Isaac's where they differ by more than 1 cm
+TRACE_TOLERANCE_M = 0.02  # the issue's bar: height trace within 2 cm RMS of Isaac's
+# Isaac "drops the object later" when its height trace ends this far below its own peak: the challenge's success
+# latches at the peak, so such an episode counts as a success in both engines while the traces part.
+ISAAC_DROP_M = 0.05
 
 
 def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> dict[str, Any]:
     """On Isaac's known successes: reproduced share, object-height RMS (frames 0..69), settled-height error, and
     where the height trace first parts from Isaac's by more than DIVERGENCE_M (frame index; the trace length when
     it never does), for the reproduced and the missed ones. A diverged episode's trace turns NaN where it
-    diverged: it parts there, and its RMS is left out of the RMS statistics (counted as ``diverged``)."""
-    rms, settled, reproduced, parted = [], [], [], []
+    diverged: it parts there, and its RMS is left out of the RMS statistics (counted as ``diverged``).
+
+    Where the reproduced traces part: the RMS up to the frame of Isaac's peak height (before Isaac can drop what
+    it lifted), and how many reproduced episodes, and of those how many more than 2 cm off, Isaac drops after
+    lifting them (its trace ends more than ISAAC_DROP_M below its peak)."""
+    rms, to_peak, drops, settled, reproduced, parted = [], [], [], [], [], []
     rows = res["trace_index"].tolist()
     for i, (name, b) in enumerate(zip(rs.names, rs.traj_index.tolist())):
         tr = traces.get((name, b))
@@ -85,22 +93,32 @@ def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> d
         z = res["trace_obj_pose"][rows.index(i), :, 2]
         isaac_z = np.asarray(tr.object_z)
         k = min(len(z), len(isaac_z))
-        rms.append(float(np.sqrt(np.mean((z[:k] - isaac_z[:k]) ** 2))))
-        off = ~(np.abs(z[:k] - isaac_z[:k]) <= DIVERGENCE_M)  # NaN (diverged) counts as off
+        err = z[:k] - isaac_z[:k]
+        rms.append(float(np.sqrt(np.mean(err ** 2))))
+        peak = int(np.argmax(isaac_z[:k]))
+        to_peak.append(float(np.sqrt(np.mean(err[:peak + 1] ** 2))))
+        drops.append(bool(isaac_z[peak] - isaac_z[k - 1] > ISAAC_DROP_M))
+        off = ~(np.abs(err) <= DIVERGENCE_M)  # NaN (diverged) counts as off
         parted.append(int(np.argmax(off)) if off.any() else k)
         settled.append(float(abs(res["settled_pos"][i, 2] - tr.settled_z)))
         reproduced.append(bool(res["success"][i]))
     if not rms:
         return {"episodes": 0}
-    rep = np.array(reproduced)
-    rms_a, set_a = np.array(rms), np.array(settled)
+    rep, drop = np.array(reproduced), np.array(drops)
+    rms_a, peak_a, set_a = np.array(rms), np.array(to_peak), np.array(settled)
     finite = np.isfinite(rms_a)
+    within = rms_a <= TRACE_TOLERANCE_M
     return {
         "episodes": len(rms), "reproduced": float(rep.mean()),
         "height_rms_m": {"median": float(np.median(rms_a[finite])), "mean": float(rms_a[finite].mean()),
                          "diverged": int((~finite).sum()),
                          "median_on_reproduced": float(np.median(rms_a[rep])) if rep.any() else None,
-                         "share_within_2cm_on_reproduced": float(np.mean(rms_a[rep] <= 0.02)) if rep.any() else None},
+                         "share_within_2cm_on_reproduced": float(np.mean(within[rep])) if rep.any() else None,
+                         "share_within_2cm_to_isaac_peak_on_reproduced":
+                             float(np.mean(peak_a[rep] <= TRACE_TOLERANCE_M)) if rep.any() else None},
+        "isaac_drops_after_lift": {"reproduced": int(np.sum(rep & drop)),
+                                   "reproduced_off_2cm": int(np.sum(rep & drop & ~within)),
+                                   "reproduced_off_2cm_all": int(np.sum(rep & ~within))},
         "settled_abs_err_m": {"median": float(np.median(set_a)), "p90": float(np.quantile(set_a, 0.9)),
                               "share_within_2mm": float(np.mean(set_a <= 0.002))},
         "first_frame_off_by_1cm": {
@@ -234,6 +252,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"on {t['episodes']} Isaac successes: reproduced {t['reproduced']:.1%}; height RMS median "
               f"{h['median'] * 100:.2f} cm{rep_rms}{left_out}; settled |dz| median "
               f"{t['settled_abs_err_m']['median'] * 1000:.2f} mm (within 2 mm: {t['settled_abs_err_m']['share_within_2mm']:.1%})")
+        dr = t["isaac_drops_after_lift"]
+        if h["share_within_2cm_to_isaac_peak_on_reproduced"] is not None:
+            print(f"  reproduced but > 2 cm off ({dr['reproduced_off_2cm_all']}): Isaac drops the object after lifting it "
+                  f"in {dr['reproduced_off_2cm']}; up to Isaac's peak height "
+                  f"{h['share_within_2cm_to_isaac_peak_on_reproduced']:.0%} of the reproduced are within 2 cm")
         for label, f in t["first_frame_off_by_1cm"].items():
             if f is not None:
                 print(f"  {label} ({f['episodes']}): height first > 1 cm off Isaac's at frame "

@@ -39,7 +39,7 @@ pub const WRIST_ARMATURE: f64 = 0.01;
 /// does not: its contact spring and push-back capacity scale with the effective mass, so a bare 1.4–12 g
 /// finger link sinks deeper into the object (squeeze test at 10 N: 1.5 mm with bare pads, 0.6 mm with this,
 /// `tests/engine_contact.rs`; 11 mm bare with the former 4 solver substeps), and with friction in the push-out pass
-/// ([`ContactConfig::friction_in_bias_pass`]) bare links chatter: 14 of 272 labelled GraspM3 replays
+/// ([`ContactConfig::friction_in_bias_pass`]) bare links chatter: 16 of 272 labelled GraspM3 replays
 /// (`challenge`, every 3rd, README sweep) diverged with fingers above 2000 rad/s, 2 with this armature.
 pub const FINGER_ARMATURE: f64 = 0.001;
 
@@ -240,7 +240,7 @@ pub enum FrictionCombine {
 ///
 /// Rapier's contact is a spring whose stiffness scales with the pair's effective mass, and a penetrating
 /// contact pushes back at most at `max_corrective_velocity`. At rest that caps one contact's normal force
-/// at F_max = m_eff · v_max / (c · h) (c: the softness' CFM coefficient, h: the substep): ≈ 23 N for the
+/// at F_max = m_eff · v_max / (c · h) (c: the softness' CFM coefficient, h: the substep): ≈ 76 N for the
 /// 20 g box against heavy pads with these defaults, a few N against a bare finger link. Under the
 /// challenge's 500 N·m finger drives the fingers therefore sink ~1 cm into the object (as in MuJoCo,
 /// fidelity-notes.md), and the grasp holds by friction (which must act in the push-out pass too,
@@ -252,7 +252,7 @@ pub struct ContactConfig {
     /// Natural frequency (Hz) of dynamic–dynamic contacts (hand–object). Squeeze test, 10 N on the 20 g
     /// box: 0.60 mm with 1 kg pads, 1.5 mm with bare 5 g pads; rapier's default 30 Hz, ζ = 10: 9.5 mm with
     /// 1 kg pads.
-    /// 240 Hz raises the hold force but reproduces fewer of Isaac's replay successes (86.7 % vs 91.6 % of
+    /// 240 Hz raises the hold force but reproduces fewer of Isaac's replay successes (74.7 % vs 96.4 % of
     /// every 3rd labelled GraspM3 replay, `challenge`, README sweep; before friction in the push-out pass:
     /// 50 % vs 65 % on 40 Isaac-lifted ones).
     pub natural_frequency: f64,
@@ -273,12 +273,11 @@ pub struct ContactConfig {
     pub prediction_distance: f64,
     /// Cap on the penetration push-out velocity, m/s (rapier's default 3; Isaac's
     /// `max_depenetration_velocity` is 1000, §1). With 3 m/s squeezed objects are shot out of the hand
-    /// (replay success 30 % → 50 % at 0.3 m/s, same setting as above; with friction in the push-out pass 1 m/s
-    /// reproduced 85.5 % vs 89.2 % under the former 4 × 16 solver, 96.4 % vs 91.6 % under the current one,
-    /// README sweep; on all 815 labelled 91.8 % vs 90.0 % in `challenge` but 89.6 % vs 93.6 % in `physical`,
-    /// and agreement with the noslip MuJoCo on all 1854 86.6 % vs 85.1 % `physical`, 83.6 % vs 82.5 %
-    /// `challenge`; kept at 0.3 because the shipped demo and weights were made with it, README); it also sets
-    /// F_max (struct docs).
+    /// (replay success 30 % → 50 % at 0.3 m/s under an early contact model). 1 m/s against the former 0.3 m/s,
+    /// on all 815 labelled replays (README "How far to trust it"): Isaac's known successes reproduced 91.8 % vs
+    /// 90.0 % in `challenge` (89.6 % vs 93.6 % in `physical`), and agreement with the noslip MuJoCo on all 1854
+    /// 86.6 % vs 85.1 % in `physical`, 83.6 % vs 82.5 % in `challenge`; 0.5, 1.5 and 2 m/s agree on 85.4–85.7 %.
+    /// It also sets F_max (struct docs).
     pub max_corrective_velocity: f64,
     /// Rapier's friction model. `simplified` (rapier's default) solves one friction constraint per group
     /// of 4 manifold points plus a twist constraint; `coulomb` one per point. The 815 labelled replays
@@ -290,8 +289,8 @@ pub struct ContactConfig {
     /// that close inside the object (the demos close them ≈1.2 cm inside) slides the object through the
     /// grasp without friction. Labelled GraspM3 replays (815, `challenge`, former 4 × 16 solver): Isaac's
     /// known successes reproduced 62.5 % → 88.6 % (agreement 69.0 % → 56.6 %, like a MuJoCo port's 56 %,
-    /// fidelity-notes.md); with the current solver the median hand–object force while lifting is 227 N, 42 N
-    /// without (README fidelity sweep).
+    /// fidelity-notes.md); with the current solver and push-out cap the median hand–object force while
+    /// lifting is 462 N, 60 N without (README fidelity sweep).
     pub friction_in_bias_pass: bool,
 }
 
@@ -313,7 +312,7 @@ impl Default for ContactConfig {
             friction_combine: FrictionCombine::Max,
             recycling: false,
             prediction_distance: 0.002,
-            max_corrective_velocity: 0.3,
+            max_corrective_velocity: 1.0,
             friction_model: FrictionModelChoice::Simplified,
             friction_in_bias_pass: true,
         }
@@ -327,10 +326,12 @@ impl Default for ContactConfig {
 pub struct SolverConfig {
     /// Rapier `num_solver_iterations`: solver substeps per physics step. The multibody's mass matrix is
     /// rebuilt every substep (28 % of a step, README "Speed"). Labelled GraspM3 replays (815, README "How far
-    /// to trust it"), 2 substeps × 32 sweeps against the former 4 × 16: Isaac's known successes reproduced
-    /// 90.0 % vs 88.6 % (`challenge`; `physical` 93.6 % vs 91.1 %), agreement with MuJoCo 70.8 % vs 65.8 %
-    /// (120 episodes, MuJoCo's soft friction), 1.37× the speed; 2 × 16 runs 1.7× faster than 4 × 16 and reproduces 88.9 %
-    /// (`physical` 89.6 %); 1 substep diverged twice as often (8 of 272, sweep).
+    /// to trust it", with the former 0.3 m/s push-out cap), 2 substeps × 32 sweeps against the former 4 × 16:
+    /// Isaac's known successes reproduced 90.0 % vs 88.6 % (`challenge`; `physical` 93.6 % vs 91.1 %),
+    /// agreement with MuJoCo 70.8 % vs 65.8 % (120 episodes, MuJoCo's soft friction), 1.37× the speed; 2 × 16
+    /// runs 1.7× faster than 4 × 16 and reproduces 88.9 % (`physical` 89.6 %); 1 substep diverged twice as
+    /// often (8 of 272, sweep). With the 1 m/s cap, every 3rd labelled replay: 96.4 % (2 × 32), 85.5 % (4 × 16
+    /// and 2 × 16), README sweep.
     pub substeps: usize,
     /// Rapier `num_internal_pgs_iterations` per substep (rapier's default 1). The stiff drives, the light
     /// fingers and the contacts form a system one sweep does not converge: with 1 no Isaac-lifted

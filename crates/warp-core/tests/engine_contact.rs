@@ -133,8 +133,17 @@ fn squeezes_beyond_the_contact_force_capacity_push_through() {
     let m_eff = 1.0 / (1.0 / BOX_MASS + 1.0 / PAD_MASS);
     let cap = contact_force_capacity(e.template(), m_eff);
     println!("contact force capacity for the 20 g box and 1 kg pads: {cap:.1} N");
+    // Below the capacity the contact is a spring: its penetration grows in proportion to the force
+    // (measured against the 10 N squeeze) and the box stays put.
+    let reference = squeeze(e.template(), 10.0, PAD_MASS, 0.0, 1.0);
     let below = squeeze(e.template(), 0.5 * cap, PAD_MASS, 0.0, 1.0);
-    assert!(below.penetration < 2e-3 && below.slip.abs() < 1e-4, "{:.2} mm at half the capacity", below.penetration * 1e3);
+    let spring = reference.penetration * 0.5 * f64::from(cap) / 10.0;
+    assert!(
+        below.penetration < 1.3 * spring && below.slip.abs() < 1e-4,
+        "{:.2} mm at half the capacity, {:.2} mm expected from the 10 N squeeze",
+        below.penetration * 1e3,
+        spring * 1e3
+    );
     // At twice the capacity the contact cannot push back: the pads sink far past the 1 mm mark or the box
     // is squeezed out of the grip.
     let above = squeeze(e.template(), 2.0 * cap, PAD_MASS, 0.0, 1.0);
@@ -150,10 +159,13 @@ fn the_contact_config_reaches_rapiers_integration_parameters() {
     let d = engine_common::engine("{}");
     let p = d.template().integration_parameters();
     assert!(p.friction_in_bias_pass && p.friction_model == FrictionModel::Simplified);
-    assert_eq!(p.normalized_max_corrective_velocity, 0.3);
-    let e = engine_common::engine(r#"{"contact": {"friction_model": "coulomb", "friction_in_bias_pass": false}}"#);
+    assert_eq!(p.normalized_max_corrective_velocity, 1.0);
+    let e = engine_common::engine(
+        r#"{"contact": {"friction_model": "coulomb", "friction_in_bias_pass": false, "max_corrective_velocity": 0.3}}"#,
+    );
     let p = e.template().integration_parameters();
     assert!(!p.friction_in_bias_pass && p.friction_model == FrictionModel::Coulomb);
+    assert_eq!(p.normalized_max_corrective_velocity, 0.3);
     let err = TaskConfig::from_json(r#"{"contact": {"friction_model": "anisotropic"}}"#).unwrap_err().to_string();
     assert!(err.contains("friction_model") || err.contains("anisotropic"), "{err}");
 }

@@ -1,0 +1,117 @@
+"""A folder of MuJoCo cross-check episodes, so a sweep of the rapier engine's settings runs MuJoCo once.
+
+The MuJoCo side of ``dexwarp crosscheck`` is a pure function of what it is given: the episode's generated
+MJCF (hand colliders, masses, gains, the object's pieces, scale, rotation, mass, friction, noslip sweeps),
+the task parameters the protocol reads (``crosscheck.TaskParams``), the hand description, the commands and
+the spawn height. Rapier-only settings (``contact``, ``solver``, ``divergence`` ...) change none of them, and
+MuJoCo is single-threaded and ~2× slower than the engine, so re-running it for every rapier variant is most of
+a sweep's time. Each entry's key hashes all of those inputs plus the MuJoCo version and the source of
+``crosscheck.py`` (a change to the MuJoCo model or protocol code invalidates every entry); a setting that
+does reach MuJoCo changes the key and the episode runs again. A hit therefore returns exactly what a fresh
+run would.
+
+Entries are ``<key>.npz`` files (no pickles), written atomically; an entry that cannot be read is run again
+and rewritten, with a warning naming the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CACHE_FORMAT = 1  # bump when the stored layout changes
+_JSON_FIELDS = ("warnings",)  # dict-valued result fields, stored as JSON text
+
+
+def _source_digest() -> str:
+    from . import crosscheck
+
+    return hashlib.sha256(Path(crosscheck.__file__).read_bytes()).hexdigest()
+
+
+class MujocoCache:
+    """MuJoCo episode results under ``folder`` (created if missing), keyed by ``key``."""
+
+    def __init__(self, folder: str | os.PathLike):
+        self.folder = Path(folder)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise NotADirectoryError(f"--mujoco-cache {self.folder}: exists and is not a folder")
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._salt = f"{CACHE_FORMAT}|{_mujoco_version()}|{_source_digest()}"
+        self.hits = 0
+        self.misses = 0
+
+    def key(self, scenario, episode, record: bool) -> str:
+        """The hash of everything ``scenario.run_mujoco(episode, record)`` reads."""
+        from . import crosscheck, data
+
+        pieces = scenario.objects.pieces[episode.object_index]
+        xml = crosscheck.build_mjcf(scenario.hand_desc, scenario.task_config, pieces, episode.scale,
+                                    episode.rotation, episode.mass, episode.friction,
+                                    noslip_iterations=scenario.noslip_iterations)
+        params = dataclasses.asdict(crosscheck.TaskParams.from_config(scenario.task_config))
+        min_z = data.spawn_min_z(scenario.objects.surface_points[episode.object_index], episode.rotation,
+                                 episode.scale)
+        h = hashlib.sha256(self._salt.encode())
+        for text in (xml, json.dumps(params, sort_keys=True, default=list),
+                     json.dumps(scenario.hand_desc, sort_keys=True, default=list), repr(float(min_z)), str(bool(record))):
+            h.update(text.encode())
+            h.update(b"\0")
+        for array in (episode.reset_command, episode.plan, episode.rotation):
+            h.update(np.ascontiguousarray(array, dtype=np.float64).tobytes())
+        return h.hexdigest()
+
+    def path(self, key: str) -> Path:
+        return self.folder / f"{key}.npz"
+
+    def get(self, key: str) -> dict[str, Any] | None:
+        """The stored result, or None (not stored, or unreadable: warned and treated as missing)."""
+        path = self.path(key)
+        if not path.exists():
+            self.misses += 1
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                out: dict[str, Any] = {}
+                for name in z.files:
+                    value = z[name]
+                    if name in _JSON_FIELDS:
+                        out[name] = json.loads(str(value))
+                    elif value.ndim == 0:
+                        out[name] = value.item()
+                    else:
+                        out[name] = value
+        except Exception as exc:  # a truncated or foreign file: run the episode again
+            warnings.warn(f"MuJoCo cache entry {path} is unreadable ({exc}); running the episode again", stacklevel=2)
+            self.misses += 1
+            return None
+        self.hits += 1
+        return out
+
+    def put(self, key: str, result: dict[str, Any]) -> None:
+        arrays = {}
+        for name, value in result.items():
+            if name in _JSON_FIELDS:
+                arrays[name] = np.array(json.dumps(value, sort_keys=True))
+            else:
+                arrays[name] = np.asarray(value)
+                if arrays[name].dtype == object:
+                    raise TypeError(f"MuJoCo result field {name!r} of type {type(value).__name__} cannot be cached")
+        path = self.path(key)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+
+
+def _mujoco_version() -> str:
+    from . import crosscheck
+
+    return crosscheck._mujoco().__version__
