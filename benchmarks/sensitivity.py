@@ -35,15 +35,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from tqdm import tqdm
 
-    from dexwarp_rs import crosscheck, engine
+    from dexwarp_rs import crosscheck
 
     overrides = json.loads(args.overrides)
     sc = crosscheck.make_scenario(max_episodes=args.episodes, profile=args.profile)
     print(f"{len(sc.episodes)} episodes: {sc.source}; hand: {sc.hand_label}; profile {args.profile}", flush=True)
 
     def dexwarp(override: dict) -> np.ndarray:
-        eng, _ = engine.make_engine(None, {"profile": args.profile, **override})
-        res = eng.rollout(crosscheck.episode_batch(sc.episodes, sc.objects.register(eng)))
+        eng, ids = sc.engine_variant(override)
+        res = eng.rollout(crosscheck.episode_batch(sc.episodes, ids))
         return res["success"].astype(bool) & (res["status"] == 0)
 
     def mujoco(name: str, timestep_divisor: int = 1, noslip: int = crosscheck.NOSLIP_ITERATIONS) -> np.ndarray:

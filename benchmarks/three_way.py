@@ -17,7 +17,7 @@ import json
 
 import numpy as np
 
-from dexwarp_rs import crosscheck, data, engine, paths, replay
+from dexwarp_rs import crosscheck, data, paths, replay
 
 
 def main() -> None:
@@ -64,8 +64,8 @@ def main() -> None:
          crosscheck.stacked_trace(mj, "trace_contact", rows, 2),
          f", diverged {sum(m['status'] != 0 for m in mj)}")
     for override in json.loads(args.configs):
-        eng, _ = engine.make_engine(None, {"profile": args.profile, **override})
-        res = eng.rollout(crosscheck.episode_batch(eps, sc.objects.register(eng)), record=np.ones(len(eps), dtype=bool))
+        eng, ids = sc.engine_variant(override)
+        res = eng.rollout(crosscheck.episode_batch(eps, ids), record=np.ones(len(eps), dtype=bool))
         ok = res["success"].astype(bool)
         line(f"dexwarp {json.dumps(override)}", ok, eng.describe_hand()["joints"], res["trace_joint_pos"],
              res["trace_contact"], f", agreement with MuJoCo {np.mean(ok == ms):.3f}, diverged {int(np.sum(res['status'] != 0))}")

@@ -604,3 +604,17 @@ def test_crosscheck_command_reuses_its_mujoco_cache(tmp_path, capsys):
     first, _, again = (dict(r, mujoco_cache=None) for r in reports)
     assert again == first  # a reused MuJoCo run reports exactly what the fresh one did
     assert [e["mujoco"] for e in reports[1]["per_episode"]] == [e["mujoco"] for e in first["per_episode"]]
+
+
+def test_engine_variant_simulates_what_the_scenarios_engine_does(scenario):
+    same, ids = scenario.engine_variant({})
+    assert same.task_config() == scenario.task_config
+    ours = scenario.engine.rollout(scenario.batch())
+    theirs = same.rollout(xc.episode_batch(scenario.episodes, ids))
+    for key in ("success", "final_obj_pos", "settled_pos", "steps"):
+        np.testing.assert_array_equal(theirs[key], ours[key], err_msg=key)
+    other, _ = scenario.engine_variant({"solver": {"pgs_iterations": 48}})
+    cfg = other.task_config()
+    assert cfg["solver"]["pgs_iterations"] == 48
+    assert dict(cfg, solver=None) == dict(scenario.task_config, solver=None)  # the profile and the rest kept
+    assert cfg["solver"]["substeps"] == scenario.task_config["solver"]["substeps"]

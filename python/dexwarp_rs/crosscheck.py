@@ -1086,9 +1086,20 @@ class Scenario:
     episodes: list[Episode]
     source: str
     noslip_iterations: int = NOSLIP_ITERATIONS  # the MuJoCo side's friction (module docstring)
+    hand_path: Any = None  # the hand given to make_scenario (None: paths.resolve_hand's default)
+    registered_objects: Any = None  # the object set as registered with the engine (raw pieces, before simplifying)
 
     def batch(self, episodes: Sequence[Episode] | None = None) -> dict[str, np.ndarray]:
         return episode_batch(self.episodes if episodes is None else episodes, self.engine_ids)
+
+    def engine_variant(self, overrides: dict[str, Any]) -> tuple[Any, list[int]]:
+        """A rapier engine of the same hand and objects with ``overrides`` merged over the scenario's task
+        config, and the objects' ids in it: with ``{}`` it simulates exactly what ``engine`` does. (Registering
+        ``objects``, the simplified hulls, instead would re-simplify them and change some outcomes.)"""
+        from . import engine as engine_mod
+
+        engine, _ = engine_mod.make_engine(self.hand_path, _merged(self.task_config, overrides))
+        return engine, self.registered_objects.register(engine)
 
     def mujoco_scene(self, episode: Episode, noslip_iterations: int | None = None) -> MujocoScene:
         """``episode``'s MuJoCo scene (``mujoco_scene``), with the scenario's noslip sweeps unless given."""
@@ -1150,7 +1161,15 @@ def make_scenario(*, hand=None, meshdata=None, trajectories=None, object_names: 
     episodes = [replace(e, object_index=remap[e.object_index]) for e in episodes]
     ids = objs.register(engine)
     return Scenario(engine, hand_label, engine.describe_hand(), task_config, simulated_objects(engine, objs, ids),
-                    ids, episodes, source, noslip_iterations)
+                    ids, episodes, source, noslip_iterations, hand, objs)
+
+
+def _merged(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``overrides`` applied section by section (nested dicts merge, other values replace)."""
+    out = dict(base)
+    for key, value in overrides.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 def simulated_objects(engine, objs, ids: Sequence[int]):

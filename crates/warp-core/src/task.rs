@@ -276,8 +276,7 @@ pub struct ContactConfig {
     /// (replay success 30 % → 50 % at 0.3 m/s under an early contact model). 1 m/s against the former 0.3 m/s,
     /// on all 815 labelled replays (README "How far to trust it"): Isaac's known successes reproduced 91.8 % vs
     /// 90.0 % in `challenge` (89.6 % vs 93.6 % in `physical`), and agreement with the noslip MuJoCo on all 1854
-    /// 86.6 % vs 85.1 % in `physical`, 83.6 % vs 82.5 % in `challenge`; 0.5, 1.5 and 2 m/s agree on 85.4–85.7 %.
-    /// It also sets F_max (struct docs).
+    /// 86.3 % vs 85.1 % in `physical`, 83.7 % vs 82.5 % in `challenge`. It also sets F_max (struct docs).
     pub max_corrective_velocity: f64,
     /// Rapier's friction model. `simplified` (rapier's default) solves one friction constraint per group
     /// of 4 manifold points plus a twist constraint; `coulomb` one per point. The 815 labelled replays
