@@ -4,8 +4,8 @@ The MuJoCo side of ``dexwarp crosscheck`` is a pure function of what it is given
 MJCF (hand colliders, masses, gains, the object's pieces, scale, rotation, mass, friction, noslip sweeps),
 the task parameters the protocol reads (``crosscheck.TaskParams``), the hand description, the commands and
 the spawn height. Rapier-only settings (``contact``, ``solver``, ``divergence`` ...) change none of them, and
-MuJoCo is single-threaded and ~2× slower than the engine, so re-running it for every rapier variant is most of
-a sweep's time. Each entry's key hashes all of those inputs plus the MuJoCo version and the source of
+MuJoCo runs on one thread, 1.4× slower per core than the engine (README "Speed"), so re-running it for every
+rapier variant is most of a sweep's time (README: 4.0 min instead of 11.5 for all 1854 GraspM3 replays). Each entry's key hashes all of those inputs plus the MuJoCo version and the source of
 ``crosscheck.py`` (a change to the MuJoCo model or protocol code invalidates every entry); a setting that
 does reach MuJoCo changes the key and the episode runs again. A hit therefore returns exactly what a fresh
 run would.

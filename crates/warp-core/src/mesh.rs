@@ -801,18 +801,23 @@ pub(crate) mod tests {
         }
 
         /// Mass properties move with the points: translating and rotating the points transforms com and
-        /// inertia accordingly (I' = R I Rᵀ).
+        /// inertia accordingly (I' = R I Rᵀ), up to the hull's tolerance: a point within `tolerance()` of a
+        /// facet may be a vertex in one frame and not in the other, which changes the mass by at most the
+        /// tolerance-thick skin over the surface (≤ ρ · tol · π · diagonal², the bounding sphere's area).
         #[test]
         fn mesh_mass_properties_are_frame_covariant(points in cloud(), angles in (-3.0f64..3.0, -1.5f64..1.5, -3.0f64..3.0), t in (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0)) {
             let Ok((m, com, inertia)) = convex_mass_properties(&points, 500.0) else { return Ok(()) };
+            let hull = ConvexHull::new(&points).unwrap();
+            let diag = hull.diagonal();
+            let skin = 500.0 * hull.tolerance() * std::f64::consts::PI * diag * diag;
             let rot = Rotation3::from_euler_angles(angles.0, angles.1, angles.2);
             let shift = Vector3::new(t.0, t.1, t.2);
             let moved: Vec<_> = points.iter().map(|p| rot * p + shift).collect();
             let (m2, com2, inertia2) = convex_mass_properties(&moved, 500.0).unwrap();
-            prop_assert!((m2 / m - 1.0).abs() < 1e-9);
-            prop_assert!((com2 - (rot * com + shift)).norm() < 1e-9);
+            prop_assert!((m2 - m).abs() <= skin + 1e-9 * m, "mass {m} vs {m2}, skin {skin}");
+            prop_assert!((com2 - (rot * com + shift)).norm() <= skin * diag / m + 1e-9);
             let expected = rot.matrix() * inertia * rot.matrix().transpose();
-            prop_assert!((inertia2 - expected).norm() < 1e-9 * expected.norm());
+            prop_assert!((inertia2 - expected).norm() <= skin * diag * diag + 1e-9 * expected.norm());
         }
     }
 }
