@@ -1364,13 +1364,7 @@ def run_crosscheck(scenario: Scenario, *, progress: bool = True, cache=None) -> 
     rapier = scenario.engine.rollout(batch, record=np.ones(len(scenario.episodes), dtype=bool))
     mujoco = []
     for episode in tqdm(scenario.episodes, desc="MuJoCo", unit="episode", disable=not progress, file=sys.stderr):
-        key = cache.key(scenario, episode, record=True) if cache is not None else None
-        result = cache.get(key) if cache is not None else None
-        if result is None:
-            result = scenario.run_mujoco(episode, record=True)
-            if cache is not None:
-                cache.put(key, result)
-        mujoco.append(result)
+        mujoco.append(scenario.run_mujoco(episode, record=True) if cache is None else cache.run(scenario, episode, True))
     report = compare([e.label for e in scenario.episodes], rapier, mujoco)
     report["while_lifting"] = lifting_summary(scenario.hand_desc["joints"], batch, rapier, mujoco)
     report["euler_jump_split"] = agreement_split(report, [has_euler_jump(e) for e in scenario.episodes])

@@ -1,14 +1,15 @@
 """A folder of MuJoCo cross-check episodes, so a sweep of the rapier engine's settings runs MuJoCo once.
 
 The MuJoCo side of ``dexwarp crosscheck`` is a pure function of what it is given: the episode's generated
-MJCF (hand colliders, masses, gains, the object's pieces, scale, rotation, mass, friction, noslip sweeps),
-the task parameters the protocol reads (``crosscheck.TaskParams``), the hand description, the commands and
-the spawn height. Rapier-only settings (``contact``, ``solver``, ``divergence`` ...) change none of them, and
-MuJoCo runs on one thread, 1.4× slower per core than the engine (README "Speed"), so re-running it for every
-rapier variant is most of a sweep's time (README: 4.0 min instead of 11.5 for all 1854 GraspM3 replays). Each entry's key hashes all of those inputs plus the MuJoCo version and the source of
-``crosscheck.py`` (a change to the MuJoCo model or protocol code invalidates every entry); a setting that
-does reach MuJoCo changes the key and the episode runs again. A hit therefore returns exactly what a fresh
-run would.
+MJCF (``crosscheck.build_mjcf`` of the hand description, the task parameters, the object's pieces, the
+episode's scale, rotation, mass, friction and the noslip sweeps), the task parameters the protocol reads
+(``crosscheck.TaskParams``), the commands and the spawn height. Rapier-only settings (``contact``, ``solver``,
+``divergence`` ...) change none of them, and MuJoCo runs on one thread, 1.4× slower per core than the engine
+(README "Speed"), so re-running it for every rapier variant is most of a sweep's time (README "Against
+MuJoCo"). Each entry's key hashes those inputs (not the MJCF text, which would cost a model build per hit) plus
+the MuJoCo version and the source of ``crosscheck.py``, so a change to the MuJoCo model or protocol code
+invalidates every entry; a setting that does reach MuJoCo changes the key and the episode runs again. A hit
+therefore returns exactly what a fresh run would.
 
 Entries are ``<key>.npz`` files (no pickles), written atomically; an entry that cannot be read is run again
 and rewritten, with a warning naming the file.
@@ -49,24 +50,37 @@ class MujocoCache:
         self.misses = 0
 
     def key(self, scenario, episode, record: bool) -> str:
-        """The hash of everything ``scenario.run_mujoco(episode, record)`` reads."""
+        """The hash of everything ``scenario.run_mujoco(episode, record)`` reads: the inputs of its MJCF
+        (``crosscheck.build_mjcf`` is a function of the hand description, the task parameters, the object's
+        pieces, the episode's scale / rotation / mass / friction and the noslip sweeps, and its code is in the
+        salt), the spawn height, the commands and whether the run records."""
         from . import crosscheck, data
 
-        pieces = scenario.objects.pieces[episode.object_index]
-        xml = crosscheck.build_mjcf(scenario.hand_desc, scenario.task_config, pieces, episode.scale,
-                                    episode.rotation, episode.mass, episode.friction,
-                                    noslip_iterations=scenario.noslip_iterations)
         params = dataclasses.asdict(crosscheck.TaskParams.from_config(scenario.task_config))
         min_z = data.spawn_min_z(scenario.objects.surface_points[episode.object_index], episode.rotation,
                                  episode.scale)
         h = hashlib.sha256(self._salt.encode())
-        for text in (xml, json.dumps(params, sort_keys=True, default=list),
-                     json.dumps(scenario.hand_desc, sort_keys=True, default=list), repr(float(min_z)), str(bool(record))):
+        for text in (json.dumps(params, sort_keys=True, default=list),
+                     json.dumps(scenario.hand_desc, sort_keys=True, default=list),
+                     repr((float(episode.scale), float(episode.mass), float(episode.friction),
+                           int(scenario.noslip_iterations), float(min_z), bool(record)))):
             h.update(text.encode())
             h.update(b"\0")
-        for array in (episode.reset_command, episode.plan, episode.rotation):
-            h.update(np.ascontiguousarray(array, dtype=np.float64).tobytes())
+        for array in (*scenario.objects.pieces[episode.object_index], episode.reset_command, episode.plan,
+                      episode.rotation):
+            array = np.ascontiguousarray(array, dtype=np.float64)
+            h.update(repr(array.shape).encode())
+            h.update(array.tobytes())
         return h.hexdigest()
+
+    def run(self, scenario, episode, record: bool) -> dict[str, Any]:
+        """``scenario.run_mujoco(episode, record)``: the stored result when there is one, else run and stored."""
+        key = self.key(scenario, episode, record)
+        result = self.get(key)
+        if result is None:
+            result = scenario.run_mujoco(episode, record=record)
+            self.put(key, result)
+        return result
 
     def path(self, key: str) -> Path:
         return self.folder / f"{key}.npz"
