@@ -1,4 +1,4 @@
-"""Helpers shared by the learning tests (not a test module)."""
+"""Helpers shared by the tests (not a test module)."""
 
 from pathlib import Path
 
@@ -34,3 +34,17 @@ def skip_without_data(reason: str) -> None:
         pytest.fail(reason)
     print("SKIP:", reason)
     pytest.skip(reason)
+
+
+def need_data(rel: str, what: str) -> Path:
+    """``<data>/<rel>`` of the reference-data folder (``paths.data_dir()``), or skip the test saying what to set
+    (fail under ``DEXWARP_REQUIRE_DATA=1``, see ``skip_without_data``)."""
+    from dexwarp_rs import paths
+
+    data = paths.data_dir()
+    path = None if data is None else data / rel
+    if path is None or not path.exists():
+        where = f"{path} does not exist" if path is not None else "no reference-data folder"
+        skip_without_data(f"needs {what} ({where}): set DEXWARP_DATA to the reference-data folder "
+                          "(default ../shared/data beside the checkout)")
+    return path

@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from _support import need_data
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -343,11 +344,14 @@ BOWL = "core-bowl-a73d531b90965199e5f6d587dbc348b5"
 
 
 @pytest.fixture(scope="module")
-def scenario():
-    # GraspM3 replays of two objects, 4 episodes; fails loudly without the data folder (DEXWARP_DATA).
-    from dexwarp_rs import paths
+def graspm3():
+    """The GraspM3 sample's folder; skipped without the reference data (failed under DEXWARP_REQUIRE_DATA=1)."""
+    return need_data("graspm3", "the GraspM3 sample")
 
-    assert paths.graspm3_dir() is not None, "the GraspM3 sample is needed (set DEXWARP_DATA)"
+
+@pytest.fixture(scope="module")
+def scenario(graspm3):
+    # GraspM3 replays of two objects, 4 episodes
     return xc.make_scenario(object_names=[BOTTLE, BOWL], max_episodes=4)
 
 
@@ -513,7 +517,7 @@ def test_stacked_trace_pads_a_diverged_episode_with_nan():
     assert np.isnan(out[1, 2]).all() and np.isnan(out[2]).all()
 
 
-def test_crosscheck_command_on_a_few_episodes(tmp_path, capsys):
+def test_crosscheck_command_on_a_few_episodes(graspm3, tmp_path, capsys):
     import argparse
 
     parser = argparse.ArgumentParser()
@@ -586,7 +590,7 @@ def test_an_unreadable_mujoco_cache_entry_is_run_again(scenario, tmp_path):
         MujocoCache(tmp_path / "file")
 
 
-def test_crosscheck_command_reuses_its_mujoco_cache(tmp_path, capsys):
+def test_crosscheck_command_reuses_its_mujoco_cache(graspm3, tmp_path, capsys):
     import argparse
 
     parser = argparse.ArgumentParser()

@@ -473,7 +473,10 @@ def test_paths_follow_the_environment(tmp_path, monkeypatch):
     urdf = tmp_path / "linkerhand_o6" / "right" / "linkerhand_o6_right6d.urdf"
     urdf.parent.mkdir(parents=True)
     urdf.write_text("<robot/>")
-    assert paths.resolve_hand(None) == (urdf.resolve(), f"official URDF ({urdf.resolve()})")
+    # the label names the file relative to the data folder: it is written into files other machines read
+    label = "official URDF ($DEXWARP_DATA/linkerhand_o6/right/linkerhand_o6_right6d.urdf)"
+    assert paths.resolve_hand(None) == (urdf.resolve(), label)
+    assert paths.locate_hand(label) == str(urdf.resolve())
     mine = tmp_path / "mine.urdf"
     mine.write_text("<robot/>")
     path, label = paths.resolve_hand(mine)
@@ -501,7 +504,94 @@ def test_resolve_hand_falls_back_to_the_builtin_hand(tmp_path, monkeypatch):
     builtin.parent.mkdir()
     builtin.write_text("<robot/>")
     path, label = paths.resolve_hand(None)
-    assert path == builtin and label == f"built-in hand ({builtin})"
+    assert path == builtin and label == "built-in hand (assets/hand/o6_builtin.urdf)"
+
+
+def test_without_data_folder_or_variable_there_is_no_data(tmp_path, monkeypatch):
+    # a fresh clone on a machine without ../shared/data: no data, the built-in hand, no error
+    monkeypatch.delenv("DEXWARP_DATA", raising=False)
+    monkeypatch.setattr(paths, "repo_root", lambda: tmp_path / "clone")
+    assert paths.data_dir() is None and paths.graspm3_dir() is None and paths.official_hand_urdf() is None
+    assert paths.resolve_ref("$DEXWARP_DATA/graspm3") is None
+    path, label = paths.resolve_hand(None)
+    assert path == paths.builtin_hand_urdf() and label == "built-in hand (assets/hand/o6_builtin.urdf)"
+    monkeypatch.setenv("DEXWARP_DATA", "")  # empty is unset
+    assert paths.data_dir() is None
+    (tmp_path / "shared" / "data").mkdir(parents=True)  # the default folder beside the checkout, once it exists
+    assert paths.data_dir() == (tmp_path / "shared" / "data").resolve()
+
+
+def test_portable_references_round_trip(tmp_path, monkeypatch):
+    data_folder = tmp_path / "data"
+    (data_folder / "graspm3").mkdir(parents=True)
+    monkeypatch.setenv("DEXWARP_DATA", str(data_folder))
+    assert paths.portable(data_folder / "graspm3" / "meshdata") == "$DEXWARP_DATA/graspm3/meshdata"
+    assert paths.resolve_ref("$DEXWARP_DATA/graspm3/meshdata") == data_folder.resolve() / "graspm3" / "meshdata"
+    assert paths.portable("$DEXWARP_DATA/x") == "$DEXWARP_DATA/x"  # already a reference
+    hand = paths.builtin_hand_urdf()
+    assert paths.portable(hand) == "assets/hand/o6_builtin.urdf"
+    assert paths.resolve_ref("assets/hand/o6_builtin.urdf") == hand
+    elsewhere = tmp_path / "mine.urdf"  # outside the assets, the data and the checkout: kept absolute
+    assert paths.portable(elsewhere) == str(elsewhere.resolve())
+    assert paths.resolve_ref(str(elsewhere)) == elsewhere
+    assert paths.portable_label(f"GraspM3 meshdata ({data_folder / 'graspm3'})") == "GraspM3 meshdata ($DEXWARP_DATA/graspm3)"
+    assert paths.portable_label("scripted side grasp (episode 4)") == "scripted side grasp (episode 4)"
+    root = paths.repo_root()
+    if root is not None:  # inside the checkout: relative to it
+        model = root / "models" / "graspm3-sample" / "model.pt"
+        assert paths.portable(model) == "models/graspm3-sample/model.pt"
+        assert paths.resolve_ref("models/graspm3-sample/model.pt") == model
+        assert paths.portable(root / "assets" / "hand" / "o6_builtin.urdf") == "assets/hand/o6_builtin.urdf"  # via the link
+
+
+def test_recorded_builtin_hand_is_this_machines_not_another_checkouts(tmp_path):
+    # a label an older version wrote with the absolute path of another checkout, whose file exists here
+    other = tmp_path / "other_checkout" / "assets" / "hand" / "o6_builtin.urdf"
+    other.parent.mkdir(parents=True)
+    other.write_text("<robot/>")
+    assert paths.locate_hand(f"built-in hand ({other})") == str(paths.builtin_hand_urdf())
+    assert paths.locate_hand("built-in hand (assets/hand/o6_builtin.urdf)") == str(paths.builtin_hand_urdf())
+    assert paths.locate_hand(f"user URDF ({other})") == str(other)  # a user's file is taken as recorded
+    assert paths.locate_encoder("assets/encoder/pointnet_encoder.pt") == paths.builtin_encoder()
+
+
+def _strings(value):
+    if isinstance(value, dict):
+        for v in value.values():
+            yield from _strings(v)
+    elif isinstance(value, (list, tuple)):
+        for v in value:
+            yield from _strings(v)
+    elif isinstance(value, str):
+        yield value
+
+
+# An absolute path in a string: at its start, after a space, parenthesis, quote, "=" or ":".
+_ABSOLUTE = re.compile(r"""(?:^|[\s('"=:])(/[\w.-]+/[\w./-]*)""")
+
+
+def test_committed_records_hold_no_absolute_paths():
+    # Demos, encoder records, models, reports and logs ship with the project: an absolute path there is the
+    # machine that wrote them (and a clone beside that checkout would load its files).
+    root = paths.repo_root()
+    if root is None:
+        pytest.skip("installed package: no checkout")
+    import torch
+
+    assert _ABSOLUTE.search("hand (/home/me/hand.urdf)") and not _ABSOLUTE.search("assets/hand/x.urdf, 3/4")
+    files = sorted({*(root / "assets").rglob("*.json"), *(root / "models").rglob("*.json"), *(root / "models").rglob("*.log"),
+                    *(root / "models").rglob("*.toml"), *(root / "models").rglob("*.pt"), paths.builtin_encoder()})
+    assert any(f.name == "builtin_demo.json" for f in files) and any(f.name == "model.pt" for f in files)
+    for f in files:
+        if f.suffix == ".pt":
+            texts = list(_strings(torch.load(f, map_location="cpu", weights_only=True)))
+        elif f.suffix == ".json":
+            texts = list(_strings(json.loads(f.read_text())))
+        else:
+            texts = f.read_text().splitlines()
+        found = [m.group(1) for t in texts for m in [_ABSOLUTE.search(t)] if m]
+        assert not found, f"{f.relative_to(root)} records absolute paths: {found[:3]}"
+        assert not any(str(root) in t for t in texts), f"{f.relative_to(root)} names this checkout"
 
 
 def test_repo_paths_in_a_checkout():

@@ -154,3 +154,13 @@ def test_pretraining_reduces_the_chamfer_loss():
     assert encoder_identity(SMALL, model.encoder.state_dict()) == encoder_identity(SMALL, model2.encoder.state_dict())
     with pytest.raises(ValueError, match=r"clouds\[1\]"):
         pretrain([clouds[0], clouds[1][:10]], SMALL, cfg, progress=False)
+
+
+def test_pretraining_record_names_its_objects_portably():
+    # the record ships beside the weights: it must not name the folders of the machine that pretrained
+    from dexwarp_rs import encoder as encoder_mod
+
+    clouds, data = encoder_mod._collect_clouds([], builtin=True)
+    (source,) = data["sources"]
+    assert source["source"] == "built-in shapes (assets/objects/meshdata)"
+    assert data["clouds"] == len(clouds) == source["objects"] > 0

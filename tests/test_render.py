@@ -10,17 +10,17 @@ import pytest
 from PIL import Image
 
 from dexwarp_rs import crosscheck as xc
-from dexwarp_rs import render
+from dexwarp_rs import paths, render
 
-BOTTLE = "core-bottle-cf7a79435eb5b1bdb0be98650cd7fb6f"
+BOTTLE = "bottle"  # a built-in object: rendering needs no reference data
 
 
 @pytest.fixture(scope="module")
-def scenario():
-    from dexwarp_rs import paths
-
-    assert paths.graspm3_dir() is not None, "the GraspM3 sample is needed (set DEXWARP_DATA)"
-    return xc.make_scenario(object_names=[BOTTLE], max_episodes=1)
+def scenario(tmp_path_factory):
+    # The built-in hand and objects whether or not the reference data is there (an empty data folder hides it).
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DEXWARP_DATA", str(tmp_path_factory.mktemp("no_data")))
+        return xc.make_scenario(hand=str(paths.builtin_hand_urdf()), object_names=[BOTTLE], max_episodes=1)
 
 
 def _frames(path) -> list[np.ndarray]:
@@ -70,6 +70,8 @@ def test_trace_errors_name_the_missing_or_misshapen_field(tmp_path):
 
 def test_render_command_writes_a_gif(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("MUJOCO_GL", "no-such-gl")
+    (tmp_path / "no_data").mkdir()
+    monkeypatch.setenv("DEXWARP_DATA", str(tmp_path / "no_data"))  # the built-in hand and objects
     parser = argparse.ArgumentParser()
     render.register(parser.add_subparsers())
     out = tmp_path / "cmd.gif"

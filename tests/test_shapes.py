@@ -41,8 +41,55 @@ def _files(root: Path, name: str) -> dict[str, bytes]:
     return found
 
 
+# Generation runs through libm and numpy's SIMD kernels (sin, atan2, matrix products), whose last bit differs
+# between CPUs and library builds, so the files are compared by content: episode arrays to 1e-12 (a few ulp of
+# the values, far below any physical meaning), OBJ vertices to one unit of their last written digit (a value
+# one ulp from a rounding boundary may round either way), everything else byte for byte.
+EPISODE_ATOL = 1e-12
+OBJ_ATOL = 1.01 * 10.0 ** -shapes.OBJ_DECIMALS
+
+
+def _npz_arrays(blob: bytes, rel: str) -> dict[str, np.ndarray]:
+    with zipfile.ZipFile(io.BytesIO(blob)) as zf:
+        # fixed zip timestamps: regenerating the files leaves git nothing to see
+        assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}, f"{rel}: zip timestamps"
+    with np.load(io.BytesIO(blob), allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _obj_parts(text: str) -> tuple[list[str], np.ndarray]:
+    lines = text.splitlines()
+    other = [line for line in lines if not line.startswith("v ")]
+    vertices = np.array([[float(x) for x in line.split()[1:]] for line in lines if line.startswith("v ")])
+    return other, vertices.reshape(-1, 3)
+
+
+def same_content(rel: str, fresh: bytes, committed: bytes) -> str | None:
+    """None when a generated file matches the committed one (see above for what "matches" means), else why not."""
+    if fresh == committed:
+        return None
+    if rel.endswith(".npz"):
+        a, b = _npz_arrays(fresh, rel), _npz_arrays(committed, rel)
+        if a.keys() != b.keys():
+            return f"{rel}: arrays {sorted(a)} vs {sorted(b)}"
+        for key in a:
+            if a[key].shape != b[key].shape or a[key].dtype != b[key].dtype:
+                return f"{rel}: {key} is {a[key].dtype}{a[key].shape} vs {b[key].dtype}{b[key].shape}"
+            err = float(np.max(np.abs(a[key] - b[key]), initial=0.0))
+            if not err <= EPISODE_ATOL:
+                return f"{rel}: {key} differs by {err:.3g}"
+        return None
+    if rel.endswith(".obj"):
+        (lines_a, va), (lines_b, vb) = _obj_parts(fresh.decode()), _obj_parts(committed.decode())
+        if lines_a != lines_b or va.shape != vb.shape:
+            return f"{rel}: faces, header or vertex count differ"
+        err = float(np.max(np.abs(va - vb), initial=0.0))
+        return None if err <= OBJ_ATOL else f"{rel}: a vertex moved by {err:.3g}"
+    return f"{rel} differs from the committed file"
+
+
 # --- determinism -------------------------------------------------------------------------------------------------
-def test_generation_reproduces_the_committed_files_byte_for_byte(tmp_path, assets):
+def test_generation_reproduces_the_committed_files(tmp_path, assets):
     # every shape but "mug" (a second CoACD mug costs ~20 s and adds nothing mug_tall does not check)
     names = [s.name for s in shapes.BUILTIN_SHAPES if s.name != "mug"]
     shapes.generate(tmp_path, names=names)
@@ -50,7 +97,36 @@ def test_generation_reproduces_the_committed_files_byte_for_byte(tmp_path, asset
         fresh, committed = _files(tmp_path, name), _files(assets, name)
         assert fresh.keys() == committed.keys(), name
         for rel in fresh:
-            assert fresh[rel] == committed[rel], f"{rel} differs from the committed file"
+            assert same_content(rel, fresh[rel], committed[rel]) is None
+
+
+def test_content_comparison_tolerates_last_bits_only(assets):
+    rel = "episodes/bottle.npz"
+    committed = (assets / rel).read_bytes()
+    eps = shapes.load_episodes(assets / rel)
+    assert same_content(rel, shapes.episodes_npz_bytes(eps), committed) is None
+    eps.reset_command[3, 4] = np.nextafter(eps.reset_command[3, 4], np.inf)  # one ulp: another CPU's atan2
+    blob = shapes.episodes_npz_bytes(eps)
+    assert blob != committed and same_content(rel, blob, committed) is None
+    eps.reset_command[3, 4] += 1e-9  # a real change
+    assert "reset_command differs" in same_content(rel, shapes.episodes_npz_bytes(eps), committed)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(committed)) as src, zipfile.ZipFile(buf, "w") as dst:
+        for info in src.infolist():  # the same arrays, stamped with a wall-clock time
+            dst.writestr(zipfile.ZipInfo(info.filename, date_time=(2024, 5, 1, 12, 0, 0)), src.read(info))
+    with pytest.raises(AssertionError, match="zip timestamps"):
+        same_content(rel, buf.getvalue(), committed)
+    obj = "meshdata/bottle/coacd/decomposed.obj"
+    text = (assets / obj).read_text()
+    first = next(line for line in text.splitlines() if line.startswith("v "))
+    x = float(first.split()[1])
+
+    def nudged(dx: float) -> bytes:
+        return text.replace(first, f"v {x + dx:.{shapes.OBJ_DECIMALS}f} " + " ".join(first.split()[2:]), 1).encode()
+
+    assert same_content(obj, nudged(10.0 ** -shapes.OBJ_DECIMALS), text.encode()) is None
+    assert "a vertex moved" in same_content(obj, nudged(5 * 10.0 ** -shapes.OBJ_DECIMALS), text.encode())
+    assert "differs" in same_content("meshdata/bottle/coacd/coacd_1.urdf", b"<robot/>", text.encode())
 
 
 def test_the_set_on_disk_is_exactly_the_generator_list(assets):

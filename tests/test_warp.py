@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import glob
 import itertools
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
-from _support import skip_without_data
+from _support import need_data
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -21,9 +19,6 @@ from scipy.spatial.transform import Rotation
 
 import dexwarp_rs as dw
 
-REPO = Path(__file__).resolve().parents[1]
-DATA = Path(os.environ.get("DEXWARP_DATA", str(REPO / ".." / "shared" / "data")))
-TRAJECTORIES = DATA / "graspm3" / "trajectories"
 
 # The constants of method.md §2–3 and o6-hand.md, restated here on purpose (the test must not read them
 # from the code under test).
@@ -35,6 +30,7 @@ REACH_M, REACH_RAD, SETTLE = 0.01, 0.1, 10
 WRIST_OFFSET = np.array([0.0, 0.0, 0.6025])
 LIFT_ONSET = 34  # GraspM3: the lift starts after frame 34 (task-spec §7.2)
 
+TRAJECTORIES = "graspm3/trajectories"  # inside the reference-data folder
 ACTIONS = arrays(np.float64, (12,), elements=st.floats(-1.0, 1.0))
 
 
@@ -149,9 +145,8 @@ def synthetic_demo():
 @pytest.fixture(scope="module")
 def graspm3():
     """A real GraspM3 trajectory (float32, as shipped): demo = frames 1..69, reset = frame 0."""
-    files = sorted(glob.glob(str(TRAJECTORIES / "*.npy")))
-    if not files:
-        skip_without_data(f"GraspM3 trajectories not found in {TRAJECTORIES} (set DEXWARP_DATA)")
+    files = sorted(glob.glob(str(need_data(TRAJECTORIES, "GraspM3 trajectories") / "*.npy")))
+    assert files, "no trajectory files in the GraspM3 sample"
     seqs = np.load(files[0], allow_pickle=True).item()["grasp_seqs"]
     assert seqs.dtype == np.float32 and seqs.shape[1:] == (70, 12)
     traj = seqs[0]
@@ -177,9 +172,8 @@ def test_real_trajectory_matches_reference(graspm3, action, xy):
 def test_many_real_trajectories_match_reference():
     """The first two objects and every 6th one: their first two trajectories plus up to two whose fingers
     include one that does not move (|q_g − q₁| < 1e-6, e.g. the ring finger), 3 random actions each."""
-    all_files = sorted(glob.glob(str(TRAJECTORIES / "*.npy")))
-    if not all_files:
-        skip_without_data(f"GraspM3 trajectories not found in {TRAJECTORIES} (set DEXWARP_DATA)")
+    all_files = sorted(glob.glob(str(need_data(TRAJECTORIES, "GraspM3 trajectories") / "*.npy")))
+    assert all_files, "no trajectory files in the GraspM3 sample"
     files = sorted(set(all_files[:2]) | set(all_files[::6]))
     o0 = np.array([0.0, 0.0, 0.66])
     rng = np.random.default_rng(11)

@@ -187,7 +187,7 @@ def pick(engine: Any, object_ids: dict[str, int], cands: list[Candidate], hand_l
         c, o = cands[i], outcomes[i]
         return Demo(actions=c.seq[1:], reset_command=c.seq[0], object_pos=np.array(o["settled_pos"]),
                     lift_onset=o["lift_onset"], wrist_offset=scripted.WRIST_OFFSET.copy(), object=c.object,
-                    scale=c.scale, rotation=c.rotation, source=c.source, hand=hand_label, profile=profile,
+                    scale=c.scale, rotation=c.rotation, source=c.source, hand=paths.portable_label(hand_label), profile=profile,
                     verification={k: o[k] for k in ("success", "held", "final_lift_m", "max_lift_m")}
                     | {"candidates": len(cands), "verified": len(ok), "mass": mass, "friction": friction})
 

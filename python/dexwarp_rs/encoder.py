@@ -323,7 +323,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _collect_clouds(meshdata: list[str], builtin: bool) -> tuple[list[np.ndarray], dict[str, Any]]:
     """Unit-scale (normalised mesh frame) surface samples of the built-in objects and the given GraspM3-layout sets."""
-    from . import objects
+    from . import objects, paths
 
     sets = []
     if builtin:
@@ -336,7 +336,8 @@ def _collect_clouds(meshdata: list[str], builtin: bool) -> tuple[list[np.ndarray
     data: dict[str, Any] = {"sources": []}
     for object_set in sets:
         clouds.extend(np.asarray(p, dtype=np.float64) for p in object_set.surface_points)
-        data["sources"].append({"source": object_set.source, "objects": len(object_set), "names": list(object_set.names)})
+        # the record ships with the weights: name the folder so that it means the same on another machine
+        data["sources"].append({"source": paths.portable_label(object_set.source), "objects": len(object_set), "names": list(object_set.names)})
     data["clouds"] = len(clouds)
     return clouds, data
 

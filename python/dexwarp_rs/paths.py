@@ -10,12 +10,21 @@ Lookup rules (each function documents its own):
   package: the package's own ``dexwarp_rs/assets``, which wheels ship and which ``<repo>/assets`` links to in a
   checkout.
 * Cache (CoACD decompositions of user meshes): ``$DEXWARP_CACHE``, else ``~/.cache/dexwarp``.
+
+Recorded paths (hand labels, encoder and object sources in files the project writes and ships) are stored as
+*references* that mean the same file on any machine (``portable`` writes them, ``resolve_ref`` reads them):
+
+* ``assets/<rel>``: ``<rel>`` inside the built-in assets folder (``assets_dir()``);
+* ``$DEXWARP_DATA/<rel>``: ``<rel>`` inside the reference-data folder (``data_dir()``);
+* any other relative path: relative to the source checkout (``repo_root()``), else to the working directory;
+* an absolute path: that file (a user's file outside all three; such files are not portable).
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Callable
 
 DATA_ENV = "DEXWARP_DATA"
 ASSETS_ENV = "DEXWARP_ASSETS"
@@ -23,7 +32,7 @@ CACHE_ENV = "DEXWARP_CACHE"
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
-# Relative locations inside the data folder (/work/shared/data/README.md) and the assets folder.
+# Relative locations inside the data folder (its README.md) and the assets folder.
 OFFICIAL_HAND_RELPATH = Path("linkerhand_o6/right/linkerhand_o6_right6d.urdf")
 BUILTIN_HAND_RELPATH = Path("hand/o6_builtin.urdf")
 BUILTIN_ENCODER_RELPATH = Path("encoder/pointnet_encoder.pt")
@@ -117,20 +126,88 @@ def builtin_encoder() -> Path:
     return assets_dir() / BUILTIN_ENCODER_RELPATH
 
 
+# The prefixes of a reference (see the module docstring).
+ASSETS_REF = "assets"
+DATA_REF = "$" + DATA_ENV
+
+
+def _relative_to(path: Path, folder: Path | None) -> str | None:
+    if folder is None:
+        return None
+    try:
+        return path.relative_to(folder.resolve()).as_posix()
+    except ValueError:
+        return None
+
+
+def _quiet(folder: Callable[[], Path | None]) -> Path | None:
+    """``folder()``, or None where it raises FileNotFoundError (a missing folder cannot hold the path)."""
+    try:
+        return folder()
+    except FileNotFoundError:
+        return None
+
+
+def portable(path: str | os.PathLike[str]) -> str:
+    """``path`` (a file on this machine, relative to the working directory unless absolute) as a reference
+    that means the same file on another machine: ``assets/<rel>`` inside the built-in assets,
+    ``$DEXWARP_DATA/<rel>`` inside the data folder, ``<rel>`` inside the checkout, else the absolute path.
+    A ``$DEXWARP_DATA/...`` reference is returned unchanged."""
+    text = os.fspath(path)
+    if text == DATA_REF or text.startswith(DATA_REF + "/"):
+        return text
+    resolved = Path(text).expanduser().resolve()
+    for folder, prefix in ((_quiet(assets_dir), ASSETS_REF), (_quiet(data_dir), DATA_REF), (repo_root(), "")):
+        rel = _relative_to(resolved, folder)
+        if rel is not None:
+            return rel if not prefix else prefix if rel == "." else f"{prefix}/{rel}"
+    return str(resolved)
+
+
+def portable_label(label: str) -> str:
+    """A label of the form ``"what (/absolute/path)"`` (hand labels, object-set sources) with its path made
+    ``portable``; any other label unchanged."""
+    if not (label.endswith(")") and "(" in label):
+        return label
+    head, inner = label[: label.rindex("(")], label[label.rindex("(") + 1 : -1]
+    return f"{head}({portable(inner)})" if Path(inner).is_absolute() else label
+
+
+def resolve_ref(ref: str | os.PathLike[str]) -> Path | None:
+    """The file a reference of ``portable`` names on this machine; None for a ``$DEXWARP_DATA/...`` reference
+    where there is no data folder. Whether the file exists is the caller's business."""
+    text = os.fspath(ref)
+    if text == DATA_REF or text.startswith(DATA_REF + "/"):
+        data = data_dir()
+        return None if data is None else data / text[len(DATA_REF) + 1 :]
+    path = Path(text).expanduser()
+    if path.is_absolute():
+        return path
+    if path.parts and path.parts[0] == ASSETS_REF:
+        assets = _quiet(assets_dir)
+        if assets is not None:
+            return assets.joinpath(*path.parts[1:])
+    root = repo_root()
+    return root / path if root is not None else path
+
+
 def locate_encoder(recorded: str | os.PathLike[str]) -> Path:
-    """The encoder weights a checkpoint recorded: that file when it exists, else the built-in encoder (a run
-    trained in a checkout or wheel elsewhere). The caller checks the weights' identity against the
-    checkpoint's, so a wrong guess is an error there, never a silent mismatch."""
-    path = Path(recorded).expanduser()
-    return path if path.is_file() else builtin_encoder()
+    """The encoder weights a checkpoint recorded (a reference of ``portable`` or an absolute path): that file
+    when it exists, else the built-in encoder (a run trained in a checkout or wheel elsewhere). The caller
+    checks the weights' identity against the checkpoint's, so a wrong guess is an error there, never a silent
+    mismatch."""
+    path = resolve_ref(recorded)
+    return path if path is not None and path.is_file() else builtin_encoder()
 
 
 def resolve_hand(path: str | os.PathLike[str] | None = None) -> tuple[Path, str]:
     """The hand URDF to simulate and a label saying which one it is.
 
     ``path`` given → that file ("user URDF (...)"); else the official URDF from the data folder ("official
-    URDF (...)"); else the built-in model ("built-in hand (...)"). Raises FileNotFoundError when the chosen or
-    every candidate file is missing, naming what was looked for."""
+    URDF (...)"); else the built-in model ("built-in hand (...)"). The label names the file by its ``portable``
+    reference ("built-in hand (assets/hand/o6_builtin.urdf)"), since labels are written into demos, reports
+    and checkpoints that other machines read. Raises FileNotFoundError when the chosen or every candidate
+    file is missing, naming what was looked for."""
     if path is not None:
         user = Path(path).expanduser()
         if not user.is_file():
@@ -138,11 +215,11 @@ def resolve_hand(path: str | os.PathLike[str] | None = None) -> tuple[Path, str]
         user = user.resolve()
         for known, label in ((official_hand_urdf(), "official URDF"), (_builtin_or_none(), "built-in hand")):
             if known is not None and known.resolve() == user:
-                return user, f"{label} ({user})"
-        return user, f"user URDF ({user})"
+                return user, f"{label} ({portable(user)})"
+        return user, f"user URDF ({portable(user)})"
     official = official_hand_urdf()
     if official is not None:
-        return official, f"official URDF ({official})"
+        return official, f"official URDF ({portable(official)})"
     looked = [f"${DATA_ENV}/{OFFICIAL_HAND_RELPATH}"]
     try:
         builtin = builtin_hand_urdf()
@@ -150,20 +227,24 @@ def resolve_hand(path: str | os.PathLike[str] | None = None) -> tuple[Path, str]
         looked.append(f"assets/{BUILTIN_HAND_RELPATH} ({exc})")
     else:
         if builtin.is_file():
-            return builtin, f"built-in hand ({builtin})"
+            return builtin, f"built-in hand ({portable(builtin)})"
         looked.append(str(builtin))
     raise FileNotFoundError("no hand URDF found; looked for " + ", ".join(looked) + "; pass one explicitly")
 
 
 def locate_hand(label: str) -> str | None:
-    """The hand URDF a label of ``resolve_hand`` names ("official URDF (/path/x.urdf)"): that file when it
-    exists, else, for the built-in or the official hand, where that hand is on this machine (a checkout or
-    wheel elsewhere); None for a user's file that is gone."""
+    """The hand URDF a label of ``resolve_hand`` names, on this machine. The built-in and the official hand
+    are this machine's (whatever path the label recorded: an absolute path from another checkout must not
+    pull in that checkout's files); a user URDF is the file its reference names when it exists, else None."""
     label = label or ""
-    path = label[label.rindex("(") + 1 : -1] if label.endswith(")") and "(" in label else label
-    if path and Path(path).is_file():
-        return path
-    here = _builtin_or_none() if label.startswith("built-in hand") else official_hand_urdf() if label.startswith("official URDF") else None
+    if label.startswith("built-in hand"):
+        here = _builtin_or_none()
+    elif label.startswith("official URDF"):
+        here = official_hand_urdf()
+    else:
+        ref = label[label.rindex("(") + 1 : -1] if label.endswith(")") and "(" in label else label
+        here = resolve_ref(ref) if ref else None
+        here = here if here is not None and here.is_file() else None
     return str(here) if here is not None else None
 
 
