@@ -3,6 +3,7 @@
 import argparse
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -12,9 +13,10 @@ from _support import write_test_demo
 
 from dexwarp_rs.config import EncoderConfig, EvalConfig, PolicyConfig, PretrainConfig, RunConfig
 from dexwarp_rs.encoder import load_encoder, pretrain, save_encoder
-from dexwarp_rs.evaluate import evaluate, summarise, track_physics
+from dexwarp_rs import paths
+from dexwarp_rs.evaluate import evaluate, success_chart, summarise, track_physics
 from dexwarp_rs.policy import WarpPolicy
-from dexwarp_rs.train import CHECKPOINT_FILE, EmbeddingCache, Trainer, demo_from_record, load_checkpoint, load_training_data
+from dexwarp_rs.train import CHECKPOINT_FILE, EmbeddingCache, Trainer, demo_from_record, load_checkpoint, load_training_data, recorded_file
 
 torch.set_num_threads(1)
 
@@ -75,7 +77,7 @@ def _setup(ckpt, zero_actor=False):
     from dexwarp_rs import engine as engine_mod
 
     cfg = RunConfig.from_dict(ckpt["config"])
-    encoder = load_encoder(ckpt["encoder"]["path"])
+    encoder = load_encoder(paths.locate_encoder(ckpt["encoder"]["path"]))
     data = load_training_data("", "", OBJECTS + HELD_OUT)
     policy = WarpPolicy(cfg.policy, encoder.latent_dim)
     policy.load_state_dict(ckpt["policy"])
@@ -84,7 +86,7 @@ def _setup(ckpt, zero_actor=False):
         with torch.no_grad():
             head.weight.zero_()
             head.bias.zero_()
-    engine, _ = engine_mod.make_engine(ckpt["hand_path"], {"profile": ckpt["profile"]})
+    engine, _ = engine_mod.make_engine(str(recorded_file(ckpt["hand_path"])), {"profile": ckpt["profile"]})
     ids = dict(zip(data.objects.names, data.objects.register(engine)))
     split = {n: "train" for n in ckpt["split"]["train"]} | {n: "held_out" for n in ckpt["split"]["held_out"]}
     return policy, EmbeddingCache(encoder, data), demo_from_record(ckpt["demo"]), data, engine, ids, split
@@ -131,6 +133,101 @@ def test_cli_writes_json_and_csv(checkpoint, tmp_path):
     rows = list(csv.DictReader((tmp_path / "eval" / "per_object.csv").open()))
     assert len(rows) == 3 * 2 * 2  # objects × tracks × (warp, no_warp)
     assert {r["split"] for r in rows} == {"train", "held_out"}
+    _check_chart(tmp_path / "eval" / "per_object.png", report)
+
+
+def _check_chart(png: Path, report: dict) -> None:
+    """per_object.png is a valid PNG of `success_chart(report)`: one group of bars per object, one bar per
+    (track, policy) of the report, each as long as that object's success rate."""
+    from PIL import Image
+
+    with Image.open(png) as im:
+        assert im.format == "PNG"
+        im.verify()  # a truncated or corrupt file raises here
+    with Image.open(png) as im:
+        size = im.size
+    fig = success_chart(report)
+    assert size == tuple(round(v) for v in fig.get_size_inches() * fig.dpi)  # written from this report's chart
+    ax = fig.axes[0]
+    names = list(report["per_object"])
+    assert [t.get_text() for t in ax.get_yticklabels()] == names
+    groups = ax.containers  # one BarContainer per (track, policy) series, one bar per object in each
+    tracks = [t for t in ("easy", "hard") if t in report]
+    assert len(groups) == 2 * len(tracks) and all(len(g) == len(names) for g in groups)
+    for i, name in enumerate(names):  # object i's bars sit together around y = i, apart from the other groups
+        centres = [g[i].get_y() + g[i].get_height() / 2 for g in groups]
+        assert max(abs(c - i) for c in centres) < 0.5
+    labels = [g.get_label() for g in groups]
+    for track in tracks:
+        policy = groups[labels.index(f"{track}: policy")]
+        baseline = groups[labels.index(f"{track}: no-warp baseline")]
+        for i, name in enumerate(names):
+            assert policy[i].get_width() == pytest.approx(report["per_object"][name][track]["success_rate"])
+            assert baseline[i].get_width() == pytest.approx(report["per_object"][name]["no_warp_baseline"][track]["success_rate"])
+
+
+def test_success_chart_rejects_a_report_without_objects():
+    with pytest.raises(ValueError, match="per_object"):
+        success_chart({"easy": {}, "per_object": {}})
+    with pytest.raises(ValueError, match="no per-object rates"):
+        success_chart({"per_object": {"a": {"split": "train", "no_warp_baseline": {}}}})
+
+
+def _absolute_paths(record, roots: tuple[str, ...]) -> list[str]:
+    """Every string of a nested record that names a file by an absolute path of this machine."""
+    if isinstance(record, dict):
+        return [s for k, v in record.items() for s in _absolute_paths(k, roots) + _absolute_paths(v, roots)]
+    if isinstance(record, (list, tuple)):
+        return [s for v in record for s in _absolute_paths(v, roots)]
+    if isinstance(record, str):
+        return [record] if record.startswith("/") or "(/" in record or any(r in record for r in roots) else []
+    return []
+
+
+def _eval(path, out: Path, *extra: str) -> dict:
+    from dexwarp_rs import evaluate as evaluate_mod
+
+    parser = argparse.ArgumentParser()
+    evaluate_mod.register(parser.add_subparsers())
+    args = parser.parse_args(["eval", "--checkpoint", str(path), "--objects", *OBJECTS, *HELD_OUT, "--max-trajectories", "1", "--track", "easy", "--out", str(out), "--quiet", *extra])
+    assert args.func(args) == 0
+    return json.loads((out / "eval.json").read_text())
+
+
+def test_report_is_portable(checkpoint, tmp_path, monkeypatch):
+    """A checkpoint inside the data folder: the report names it, the objects and the hand by references."""
+    _, path = checkpoint
+    data = tmp_path / "data"
+    (data / "run").mkdir(parents=True)
+    shutil.copy(path, data / "run" / CHECKPOINT_FILE)
+    monkeypatch.setenv("DEXWARP_DATA", str(data))
+    monkeypatch.chdir(tmp_path)
+    # --hand: the checkpoint's own hand may be the official one, which this data folder lacks
+    report = _eval(Path("data") / "run" / CHECKPOINT_FILE, data / "run" / "eval", "--hand", str(paths.builtin_hand_urdf()))
+    assert _absolute_paths(report, (str(tmp_path), str(paths.repo_root()), str(Path.home()))) == []
+    assert report["checkpoint"] == f"$DEXWARP_DATA/run/{CHECKPOINT_FILE}"
+    assert report["data"] == {"meshdata": "assets/objects/meshdata", "trajectories": "assets/objects/episodes"}
+    assert report["hand"] == "built-in hand (assets/hand/o6_builtin.urdf)"
+
+
+def test_checkpoint_with_absolute_paths_still_evaluates(checkpoint, tmp_path):
+    """Checkpoints written before references hold absolute paths (and labels with them): they evaluate as
+    the same checkpoint with references does."""
+    ckpt, path = checkpoint
+    old = dict(ckpt)
+    old["encoder"] = dict(ckpt["encoder"], path=str(paths.locate_encoder(ckpt["encoder"]["path"]).resolve()))
+    old["demo"] = dict(ckpt["demo"], path=str(recorded_file(ckpt["demo"]["path"]).resolve()))
+    old["hand_path"] = str(recorded_file(ckpt["hand_path"]).resolve())
+    old["hand"] = ckpt["hand"][: ckpt["hand"].rindex("(")] + f"({old['hand_path']})"
+    old["data"] = {k: str(recorded_file(v).resolve()) for k, v in ckpt["data"].items()}
+    torch.save(old, tmp_path / "old.pt")
+    now = _eval(path, tmp_path / "now")
+    before = _eval(tmp_path / "old.pt", tmp_path / "before")
+    assert before["per_object"] == now["per_object"] and before["easy"] == now["easy"]
+    assert before["hand"] == now["hand"]  # the absolute label is written portable again
+    # without a usable label the recorded hand_path is the hand
+    torch.save(dict(old, hand="user URDF (/gone/hand.urdf)"), tmp_path / "unlabelled.pt")
+    assert _eval(tmp_path / "unlabelled.pt", tmp_path / "unlabelled")["per_object"] == now["per_object"]
 
 
 def test_cli_rejects_a_foreign_encoder(checkpoint, tmp_path):

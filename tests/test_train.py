@@ -1,6 +1,8 @@
 """`dexwarp train`: episode schedule, rewards, checkpoints, outputs and exact resumption (real engine, tiny run)."""
 
+import copy
 import csv
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -15,11 +17,13 @@ from dexwarp_rs.train import (
     CSV_FIELDS,
     Trainer,
     _cli_config,
+    demo_from_record,
     episode_reward,
     episode_schedule,
     load_checkpoint,
     held_out_split,
     load_training_data,
+    recorded_file,
 )
 from dexwarp_rs import paths
 
@@ -172,8 +176,12 @@ def test_checkpoint_records_what_the_run_depends_on(full_run, encoder_path):
     assert ckpt["split"] == {"train": list(TRAIN_OBJECTS), "held_out": list(HELD_OUT)}
     assert RunConfig.from_dict(ckpt["config"]) == trainer.cfg
     assert set(ckpt["rng"][0]) == {"torch", "numpy", "python", "action"}
-    # the hand is the one the demo was verified with (the fixture demo records make_engine's label)
-    assert ckpt["hand_path"] in trainer.demo.hand and Path(ckpt["hand_path"]).is_file()
+    # the hand is the one the demo was verified with (the fixture demo records make_engine's label), recorded
+    # as a portable reference (the built-in or the official hand: never an absolute path)
+    assert Path(paths.locate_hand(trainer.demo.hand)).resolve() == recorded_file(ckpt["hand_path"]).resolve()
+    assert ckpt["hand_path"] == paths.portable(trainer.hand_path) and not Path(ckpt["hand_path"]).is_absolute()
+    assert ckpt["hand"] == paths.portable_label(trainer.hand_label) and "(/" not in ckpt["hand"]
+    assert ckpt["data"] == {"meshdata": "assets/objects/meshdata", "trajectories": "assets/objects/episodes"}
     for k, v in trainer.policy.state_dict().items():
         assert torch.equal(ckpt["policy"][k], v)
 
@@ -214,7 +222,7 @@ def test_resume_finds_a_moved_encoder(full_run, tmp_path):
     out, _, _ = full_run
     ckpt = load_checkpoint(out / CHECKPOINT_FILE)
     # a file that exists is used as recorded; one that is gone falls back to the built-in encoder
-    assert paths.locate_encoder(ckpt["encoder"]["path"]) == Path(ckpt["encoder"]["path"])
+    assert paths.locate_encoder(ckpt["encoder"]["path"]) == paths.resolve_ref(ckpt["encoder"]["path"])
     assert paths.locate_encoder(tmp_path / "gone" / "pointnet_encoder.pt") == paths.builtin_encoder()
     # the run's own (test) encoder is gone, so the fallback is the built-in one: a different identity, refused
     ckpt["encoder"]["path"] = str(tmp_path / "gone.pt")
@@ -222,6 +230,78 @@ def test_resume_finds_a_moved_encoder(full_run, tmp_path):
     cfg.train.encoder = ""
     with pytest.raises(ValueError, match=f"{paths.builtin_encoder()} is not the one the checkpoint was trained with"):
         Trainer(cfg, resume=ckpt, progress=False)
+
+
+def _absolute_paths(record, roots: tuple[str, ...]) -> list[str]:
+    """Every string of a nested record that names a file by an absolute path of this machine."""
+    if isinstance(record, dict):
+        return [s for k, v in record.items() for s in _absolute_paths(k, roots) + _absolute_paths(v, roots)]
+    if isinstance(record, (list, tuple)):
+        return [s for v in record for s in _absolute_paths(v, roots)]
+    if isinstance(record, str):
+        return [record] if record.startswith("/") or "(/" in record or any(r in record for r in roots) else []
+    return []
+
+
+def test_checkpoint_is_portable_and_resumes_on_another_machine(encoder_path, tmp_path, monkeypatch):
+    """A fresh checkpoint holds references, no absolute path; on "another machine" (the data folder copied
+    elsewhere, the original gone) they resolve there, and a resumed run records them again. An old
+    checkpoint with absolute paths still resumes, and is saved with references."""
+    roots = (str(tmp_path), str(paths.repo_root()), str(Path.home()))
+    machine_a, machine_b = tmp_path / "a", tmp_path / "b"
+    shutil.copytree(encoder_path[0].parent, machine_a / "data" / "encoder")
+    shutil.copy(encoder_path[2], machine_a / "data" / "demo.json")
+    monkeypatch.setenv("DEXWARP_DATA", str(machine_a / "data"))
+    monkeypatch.chdir(machine_a)  # relative config paths: the config records what the user typed
+    cfg = tiny_config(Path("run"), (Path("data/encoder/pointnet_encoder.pt"), encoder_path[1], Path("data/demo.json")), 1)
+    trainer = Trainer(cfg, progress=False)
+    trainer.run()
+    ckpt = load_checkpoint(Path("run") / CHECKPOINT_FILE)
+    assert _absolute_paths(ckpt, roots) == []
+    assert ckpt["encoder"]["path"] == "$DEXWARP_DATA/encoder/pointnet_encoder.pt"
+    assert ckpt["demo"]["path"] == "$DEXWARP_DATA/demo.json"
+    assert ckpt["data"] == {"meshdata": "assets/objects/meshdata", "trajectories": "assets/objects/episodes"}
+    assert recorded_file(ckpt["hand_path"]).resolve() == Path(trainer.hand_path).resolve()
+
+    shutil.copytree(machine_a / "data", machine_b / "data")
+    shutil.rmtree(machine_a / "data")  # nothing of machine A is left to fall back on
+    monkeypatch.setenv("DEXWARP_DATA", str(machine_b / "data"))
+    monkeypatch.chdir(machine_b)
+    cfg = RunConfig.from_dict(ckpt["config"])
+    cfg.train.encoder = ""  # the config's own path named machine A's file: the checkpoint's record must find it
+    cfg.train.iterations = 2
+    resumed = Trainer(cfg, resume=ckpt, progress=False)
+    assert Path(resumed.demo_path) == machine_b / "data" / "demo.json"
+    assert Path(resumed.encoder.source) == machine_b / "data" / "encoder" / "pointnet_encoder.pt"
+    resumed.run()
+    again = load_checkpoint(Path("run") / CHECKPOINT_FILE)
+    assert again["iteration"] == 2 and _absolute_paths(again, roots) == []
+    refs = lambda c: (c["encoder"]["path"], c["demo"]["path"], c["data"], c["hand_path"], c["hand"])  # noqa: E731
+    assert refs(again) == refs(ckpt)  # resolved on machine B, recorded as the same references
+
+    # a checkpoint written before references: absolute paths everywhere
+    old = copy.deepcopy(ckpt)
+    old["demo"]["path"] = str(machine_b / "data" / "demo.json")
+    old["encoder"]["path"] = str(machine_b / "data" / "encoder" / "pointnet_encoder.pt")
+    old["hand_path"] = str(recorded_file(ckpt["hand_path"]))
+    old["data"] = {k: str(recorded_file(v)) for k, v in ckpt["data"].items()}
+    legacy = Trainer(cfg, resume=old, progress=False)
+    assert Path(legacy.demo_path) == machine_b / "data" / "demo.json" and legacy.iteration == 1
+    resaved = legacy.checkpoint()
+    assert resaved["encoder"]["path"] == ckpt["encoder"]["path"] and resaved["demo"]["path"] == ckpt["demo"]["path"]
+    assert _absolute_paths(resaved, roots) == []
+
+
+def test_demo_record_falls_back_to_its_copy_and_names_missing_fields(full_run):
+    out, trainer, _ = full_run
+    record = copy.deepcopy(load_checkpoint(out / CHECKPOINT_FILE)["demo"])
+    record["path"] = "assets/demo/no_such_demo.json"  # a reference whose file is not on this machine
+    assert demo_from_record(record).identity() == trainer.demo.identity()
+    with pytest.raises(ValueError, match=r"demo record lacks field\(s\) \['path', 'content'\]"):
+        demo_from_record({"identity": record["identity"]})
+    record["content"] = dict(record["content"], object_pos=[p + 0.001 for p in record["content"]["object_pos"]])
+    with pytest.raises(ValueError, match="does not match its identity"):
+        demo_from_record(record)
 
 
 def test_lr_override_on_resume(full_run):

@@ -11,13 +11,15 @@ Each chunk is observed once (reset + warm-up) and rolled out twice: with the pol
 zero action, the no-warp replay of the demo, which is the baseline in the same report. Objects are
 labelled train / held_out from the checkpoint's recorded split (anything else: "unseen").
 
-Outputs: per_object.csv and eval.json in --out (and the JSON also at --json):
+Outputs: eval.json, per_object.csv and per_object.png (success per object, one bar group each) in --out
+(and the JSON also at --json):
     {"easy": {"episodes", "success_rate", "held_rate", "diverged", "object_mean_success_rate",
               "by_split": {"train": {...}, "held_out": {...}, "unseen": {...}}},
      "hard": {...},
      "no_warp_baseline": {"easy": {...}, "hard": {...}},
      "per_object": {name: {"split", "trajectories", "easy": {...}, "hard": {...}, "no_warp_baseline": {...}}},
-     "checkpoint", "iteration", "data", "encoder", "demo"}
+     "checkpoint", "iteration", "data", "encoder", "demo", "hand", "evaluate"}
+"checkpoint" and "data" are `paths.portable` references (reports are committed and read elsewhere).
 """
 
 from __future__ import annotations
@@ -34,10 +36,10 @@ import torch
 
 from .config import EvalConfig, RunConfig
 from .encoder import load_encoder
-from .policy import WarpPolicy, pose_observation
-from .train import EmbeddingCache, TrainingData, demo_from_record, engine_batch, load_checkpoint, load_training_data, warp_plans
+from .policy import WarpPolicy
+from .train import EmbeddingCache, TrainingData, demo_from_record, load_checkpoint, load_training_data, observe, recorded_file, replay
 
-__all__ = ["TRACKS", "track_physics", "evaluate", "summarise", "register"]
+__all__ = ["TRACKS", "track_physics", "evaluate", "summarise", "write_per_object_csv", "success_chart", "write_success_chart", "register"]
 
 TRACKS = ("easy", "hard")
 
@@ -122,17 +124,14 @@ def evaluate(
         for start in range(0, len(episodes), cfg.chunk):
             sl = slice(start, min(start + cfg.chunk, len(episodes)))
             chunk = episodes[sl]
-            batch = engine_batch(data, object_ids, chunk, mass[sl], friction[sl])
-            obs = engine.observe(batch)
-            pose = torch.as_tensor(pose_observation(obs["palm_pose0"], obs["obj_pose0"]), dtype=torch.get_default_dtype())
+            observed = observe(engine, data, object_ids, chunk, mass[sl], friction[sl])
+            pose = torch.as_tensor(observed.pose, dtype=torch.get_default_dtype())
             emb = embed(chunk).to(pose.dtype)
-            settled = np.asarray(obs["obj_pose0"], dtype=np.float64)[:, :3]
             actions = {"policy": policy.mean_action(pose, emb).double().numpy()}
             if baseline:
                 actions["no_warp"] = np.zeros_like(actions["policy"])
             for v in variants:
-                plans, lengths = warp_plans(demo, actions[v], settled, batch["reset_command"])
-                res = engine.rollout(dict(batch, plans=plans, lengths=lengths))
+                res = replay(engine, demo, observed, actions[v])
                 diverged = np.asarray(res["status"]) != 0
                 out[v]["success"][sl] = np.asarray(res["success"], dtype=bool) & ~diverged
                 out[v]["held"][sl] = np.asarray(res["held"], dtype=bool) & ~diverged
@@ -166,6 +165,65 @@ def write_per_object_csv(report: dict[str, Any], path: Path) -> None:
     os.replace(tmp, path)
 
 
+# Bar series of the per-object chart: (track, "warp" = the policy or "no_warp" = the baseline, legend label, colour).
+_CHART_SERIES = (
+    ("easy", "warp", "easy: policy", "#1f77b4"),
+    ("easy", "no_warp", "easy: no-warp baseline", "#aec7e8"),
+    ("hard", "warp", "hard: policy", "#d62728"),
+    ("hard", "no_warp", "hard: no-warp baseline", "#ff9896"),
+)
+_SPLIT_COLOURS = {"train": ("black", "black"), "held_out": ("#d62728", "red"), "unseen": ("#7f7f7f", "grey")}  # (colour, its name)
+
+
+def success_chart(report: dict[str, Any]) -> Any:
+    """A matplotlib Figure of the report's per-object success rates: one group of horizontal bars per object
+    (the policy and the no-warp baseline on each evaluated track; horizontal so that 60 long GraspM3 names
+    stay readable), object names coloured by split. Built on the Agg canvas directly, so it never switches
+    the caller's pyplot backend."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    per_object = report.get("per_object")
+    if not isinstance(per_object, dict) or not per_object:
+        raise ValueError("report: 'per_object' must be a non-empty dict of object → rates")
+    names = list(per_object)
+    series = []
+    for track, variant, label, colour in _CHART_SERIES:
+        rates = [(obj.get(track) if variant == "warp" else obj.get("no_warp_baseline", {}).get(track)) for obj in per_object.values()]
+        if any(r is not None for r in rates):
+            series.append((label, colour, [float("nan") if r is None else float(r["success_rate"]) for r in rates]))
+    if not series:
+        raise ValueError(f"report: no per-object rates for any track of {list(TRACKS)}")
+    height = 0.8 / len(series)
+    longest = max(len(n) for n in names)
+    fig = Figure(figsize=(6.0 + 0.055 * longest, 1.4 + 0.1 * len(series) * len(names)), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    y = np.arange(len(names))
+    for i, (label, colour, values) in enumerate(series):
+        ax.barh(y + (i - (len(series) - 1) / 2) * height, values, height, label=label, color=colour)
+    ax.set_yticks(y, names, fontsize=7)
+    for tick, obj in zip(ax.get_yticklabels(), per_object.values()):
+        tick.set_color(_SPLIT_COLOURS.get(obj.get("split", "unseen"), ("black", ""))[0])
+    ax.set_ylim(len(names) - 0.5, -0.5)  # the report's object order, top to bottom
+    ax.set_xlim(0.0, 1.0)
+    splits = [s for s in _SPLIT_COLOURS if any(obj.get("split", "unseen") == s for obj in per_object.values())]
+    ax.set_xlabel(f"success rate (iteration {report.get('iteration', '?')}; names: " + ", ".join(f"{_SPLIT_COLOURS[s][1]} = {s}" for s in splits) + ")", fontsize=8)
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, fontsize=8, frameon=False)
+    fig.tight_layout()
+    return fig
+
+
+def write_success_chart(report: dict[str, Any], path: Path) -> None:
+    """`success_chart` as a PNG at `path` (written atomically)."""
+    fig = success_chart(report)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    fig.savefig(tmp, format="png")
+    os.replace(tmp, path)
+
+
 def _write_json(obj: Any, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -189,7 +247,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--objects", nargs="+", metavar="NAME", help="only these objects")
     p.add_argument("--track", choices=("easy", "hard", "both"), default="both")
     p.add_argument("--json", metavar="OUT", help="also write the report JSON here")
-    p.add_argument("--out", metavar="DIR", help="folder for eval.json and per_object.csv (default: <checkpoint folder>/eval)")
+    p.add_argument("--out", metavar="DIR", help="folder for eval.json, per_object.csv and per_object.png (default: <checkpoint folder>/eval)")
     p.add_argument("--chunk", type=int, help="episodes per engine call (evaluate.chunk)")
     p.add_argument("--max-trajectories", type=int, help="trajectory indices per object (evaluate.max_trajectories; 0 = all)")
     p.add_argument("--seed", type=int, help="hard-track draws (evaluate.seed)")
@@ -218,8 +276,11 @@ def _run_eval(args: argparse.Namespace) -> int:
     data = load_training_data(args.meshdata or "", args.trajectories or "", tuple(args.objects or ()), canonicalise=cfg.train.canonicalise)
     policy = WarpPolicy(cfg.policy, encoder.latent_dim)
     policy.load_state_dict(ckpt["policy"])
-    # The hand the policy was trained with (recorded in the checkpoint) unless --hand says otherwise.
+    # The hand the policy was trained with (recorded in the checkpoint) unless --hand says otherwise: its
+    # label names it on this machine; hand_path (a reference, or absolute in older checkpoints) is the fallback.
     hand = args.hand or paths.locate_hand(ckpt.get("hand", ""))
+    if hand is None and recorded_file(ckpt.get("hand_path")) is not None:
+        hand = str(recorded_file(ckpt["hand_path"]))
     if hand is None:
         raise FileNotFoundError(f"{args.checkpoint} was trained with {ckpt.get('hand')!r}, which is not on this machine: pass --hand")
     engine, hand_label = engine_mod.make_engine(hand, {"profile": ckpt.get("profile") or "physical"})
@@ -227,18 +288,19 @@ def _run_eval(args: argparse.Namespace) -> int:
     split = {n: "train" for n in ckpt["split"]["train"]} | {n: "held_out" for n in ckpt["split"]["held_out"]}
     tracks = TRACKS if args.track == "both" else (args.track,)
     report = evaluate(policy, EmbeddingCache(encoder, data), demo, data, engine, object_ids, ecfg, tracks, split, baseline=not args.no_baseline, progress=not args.quiet)
-    report.update(
-        checkpoint=str(Path(args.checkpoint).resolve()),
+    report.update(  # paths as paths.portable references: reports are committed and read on other machines
+        checkpoint=paths.portable(args.checkpoint),
         iteration=int(ckpt["iteration"]),
-        data={"meshdata": data.meshdata, "trajectories": data.trajectories},
+        data={"meshdata": paths.portable(data.meshdata), "trajectories": paths.portable(data.trajectories)},
         encoder=ckpt["encoder"]["identity"],
         demo=ckpt["demo"]["identity"],
-        hand=hand_label,
+        hand=paths.portable_label(hand_label),
         evaluate=dataclasses.asdict(ecfg),
     )
     out_dir = Path(args.out) if args.out else Path(args.checkpoint).resolve().parent / "eval"
     _write_json(report, out_dir / "eval.json")
     write_per_object_csv(report, out_dir / "per_object.csv")
+    write_success_chart(report, out_dir / "per_object.png")
     if args.json:
         _write_json(report, Path(args.json))
     for track in tracks:
@@ -250,5 +312,5 @@ def _run_eval(args: argparse.Namespace) -> int:
             b = report["no_warp_baseline"][track]
             line += f" | no-warp baseline: success {b['success_rate']:.3f}, held {b['held_rate']:.3f}"
         print(line)
-    print(f"wrote {out_dir / 'eval.json'} and {out_dir / 'per_object.csv'}")
+    print(f"wrote {out_dir / 'eval.json'}, {out_dir / 'per_object.csv'} and {out_dir / 'per_object.png'}")
     return 0

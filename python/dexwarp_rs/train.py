@@ -15,7 +15,13 @@ rotate_every (trajectory rotation, §5): the reset pose, scale and rotation of t
 
 Outputs in `out_dir`: metrics.csv, tb/ (TensorBoard), success.png, config.toml, checkpoint.pt (latest,
 written atomically; weights, optimiser, learning rate, RNG states, iteration, config, demo and encoder
-identity, train / held-out split). `--resume checkpoint.pt` continues exactly where it stopped.
+identity, train / held-out split; the demo, encoder, hand and data files as `paths.portable` references,
+so a checkpoint holds no absolute path of this machine). `--resume checkpoint.pt` continues exactly where
+it stopped.
+
+The two halves of an episode, `observe` (reset + warm-up → what the policy sees) and `replay` (warp the
+demo by an action → open-loop rollout), and the run set-up `setup_run` are shared by training, evaluation
+and the Gymnasium environments (`gym_env`).
 
 Launch scaling with torchrun: `torchrun --nproc_per_node N -m dexwarp_rs.cli train ...`; the episodes of
 each iteration are split into N contiguous shards; only rank 0 writes files.
@@ -40,7 +46,8 @@ import numpy as np
 import torch
 import torch.distributed as dist
 
-from .config import ConfigError, RunConfig, load_config
+from . import paths
+from .config import ACTION_DIM, ConfigError, RunConfig, load_config
 from .encoder import FrozenPointEncoder, load_encoder
 from .policy import WarpPolicy, pose_observation
 from .ppo import PPO, RolloutBatch, world
@@ -53,7 +60,13 @@ __all__ = [
     "episode_schedule",
     "episode_reward",
     "engine_batch",
+    "Observed",
+    "observe",
+    "replay",
     "EmbeddingCache",
+    "RunSetup",
+    "setup_run",
+    "recorded_file",
     "Trainer",
     "load_checkpoint",
     "export_model",
@@ -86,17 +99,27 @@ def warp_plans(demo: Any, actions: np.ndarray, object_pos: np.ndarray, reset_com
     )
 
 
-def demo_record(demo: Any, path: str) -> dict:
-    """What a checkpoint keeps of its demo: identity, file and the whole content (to rebuild it if moved)."""
-    return {"identity": demo.identity(), "path": str(Path(path).resolve()), "content": demo.to_json()}
+DEMO_RECORD_FIELDS = ("identity", "path", "content")
+
+
+def demo_record(demo: Any, path: str | os.PathLike[str]) -> dict:
+    """What a checkpoint keeps of its demo: identity, file and the whole content (to rebuild it if moved).
+    The file is recorded as a `paths.portable` reference: checkpoints are shipped to other machines."""
+    return {"identity": demo.identity(), "path": paths.portable(path), "content": demo.to_json()}
 
 
 def demo_from_record(record: dict) -> Any:
-    """The checkpoint's demo: its file when that still holds the same demo, else the stored copy."""
+    """The checkpoint's demo: its file when that still holds the same demo, else the stored copy.
+    `path` is a `paths.portable` reference, or an absolute path in checkpoints written before references."""
     from . import demo as demo_mod
 
-    path = Path(record["path"])
-    if path.is_file():
+    if not isinstance(record, dict):
+        raise ValueError(f"checkpoint: demo record must be a dict, got {type(record).__name__}")
+    missing = [k for k in DEMO_RECORD_FIELDS if k not in record]
+    if missing:
+        raise ValueError(f"checkpoint: demo record lacks field(s) {missing}")
+    path = paths.resolve_ref(record["path"])  # None: a $DEXWARP_DATA reference on a machine without the data
+    if path is not None and path.is_file():
         try:
             d = demo_mod.load(path)
         except (OSError, ValueError):
@@ -134,8 +157,6 @@ class TrainingData:
 
 def default_sources() -> tuple[Path, Path]:
     """(meshdata, episodes) of the built-in objects: assets/objects/{meshdata,episodes}."""
-    from . import paths
-
     root = paths.assets_dir() / "objects"
     return root / "meshdata", root / "episodes"
 
@@ -254,6 +275,37 @@ def engine_batch(data: TrainingData, object_ids: dict[str, int], episodes: list[
     }
 
 
+@dataclass
+class Observed:
+    """One `observe` of a list of episodes: what the policy sees of them (with the embeddings of an
+    `EmbeddingCache`) and what `replay` needs to warp and replay the demo for them."""
+
+    episodes: list[tuple[str, int]]
+    batch: dict[str, np.ndarray]  # the engine batch (engine_batch), no plans
+    pose: np.ndarray  # (N, 14) pose_observation of the warm-up palm and object poses
+    settled: np.ndarray  # (N, 3) settled object positions: where each warped track is anchored (§2)
+
+
+def observe(engine: Any, data: TrainingData, object_ids: dict[str, int], episodes: list[tuple[str, int]], mass: np.ndarray | float, friction: np.ndarray | float, num_threads: int | None = None) -> Observed:
+    """Reset + warm-up of `episodes` (engine.observe): the first half of an episode, shared by training,
+    evaluation and the Gymnasium environment so that all three see and replay exactly the same thing."""
+    batch = engine_batch(data, object_ids, episodes, mass, friction)
+    obs = engine.observe(batch, num_threads=num_threads)
+    pose = pose_observation(obs["palm_pose0"], obs["obj_pose0"])
+    settled = np.asarray(obs["obj_pose0"], dtype=np.float64)[:, :3].copy()
+    return Observed(list(episodes), batch, pose, settled)
+
+
+def replay(engine: Any, demo: Any, observed: Observed, actions: np.ndarray, num_threads: int | None = None) -> dict[str, Any]:
+    """The second half: warp the demo by `actions` (N, 12) ∈ [−1, 1] at the observed settled positions and
+    replay the plans open loop (engine.rollout); the engine's result (success, held, status, ...)."""
+    actions = np.asarray(actions, dtype=np.float64)
+    if actions.shape != (len(observed.episodes), ACTION_DIM):
+        raise ValueError(f"actions: expected shape ({len(observed.episodes)}, {ACTION_DIM}), got {actions.shape}")
+    plans, lengths = warp_plans(demo, actions, observed.settled, observed.batch["reset_command"])
+    return engine.rollout(dict(observed.batch, plans=plans, lengths=lengths), num_threads=num_threads)
+
+
 class EmbeddingCache:
     """The frozen embedding of each (object, trajectory) cloud at the trajectory's scale, computed once."""
 
@@ -307,6 +359,16 @@ def load_checkpoint(path: str | os.PathLike[str], allow_model: bool = False) -> 
     if fmt not in (CHECKPOINT_FORMAT, MODEL_FORMAT):
         raise ValueError(f"{path}: not a dexwarp checkpoint (expected format {CHECKPOINT_FORMAT!r})")
     return ckpt
+
+
+def recorded_file(ref: str | os.PathLike[str] | None) -> Path | None:
+    """The file or folder a checkpoint records (`encoder.path`, `hand_path`, `data.*`, `demo.path`: a
+    `paths.portable` reference, or an absolute path in checkpoints written before references) on this
+    machine, when it exists there; else None."""
+    if not ref:
+        return None
+    path = paths.resolve_ref(ref)
+    return path if path is not None and path.exists() else None
 
 
 # What an exported model keeps of a checkpoint: everything evaluation reads, no optimiser or RNG state.
@@ -371,6 +433,68 @@ CSV_FIELDS = (
 )  # fmt: skip
 
 
+@dataclass
+class RunSetup:
+    """What a run simulates (`setup_run`): shared by `Trainer` and `gym_env`, so both simulate the same thing."""
+
+    data: TrainingData
+    demo: Any
+    demo_path: str  # the demo file on this machine (recorded in checkpoints as a portable reference)
+    encoder: FrozenPointEncoder
+    engine: Any
+    object_ids: dict[str, int]  # object name → engine id, every object of `data` registered
+    hand_path: Path
+    hand_label: str
+    profile: str
+
+
+def setup_run(cfg: RunConfig, resume: dict | None = None, engine_factory: Callable[..., Any] | None = None) -> RunSetup:
+    """Load the data, demo and encoder of a run config (from the checkpoint's records when resuming) and make
+    its engine with every object registered.
+
+    Hand: train.hand, else the hand the demo was verified with (method.md §1: the demo must lift its object
+    in this engine), else paths.resolve_hand's default. Profile: train.profile or the demo's.
+    """
+    from . import demo as demo_mod
+
+    tc = cfg.train
+    data = load_training_data(tc.meshdata, tc.trajectories, tc.objects, tc.held_out, tc.held_out_count, tc.canonicalise, tc.split_seed)
+    if resume is not None and list(resume["split"]["train"]) != list(data.train):
+        raise ValueError(f"resume: the checkpoint trained on {resume['split']['train']}, the data now gives {list(data.train)}")
+
+    if resume is not None:
+        demo = demo_from_record(resume["demo"])
+        # The file on this machine: a portable reference resolved here (it is made portable again on save).
+        here = paths.resolve_ref(resume["demo"]["path"])
+        demo_path = str(here) if here is not None else str(resume["demo"]["path"])
+    else:
+        demo_path = str(tc.demo or demo_mod.builtin_demo_path())
+        demo = demo_mod.load(demo_path)
+
+    if tc.encoder:
+        enc_path = tc.encoder
+    elif resume is not None:
+        enc_path = paths.locate_encoder(resume["encoder"]["path"])
+    else:
+        enc_path = paths.builtin_encoder()
+    encoder = load_encoder(enc_path)
+    if resume is not None and encoder.identity != resume["encoder"]["identity"]:
+        raise ValueError(f"encoder {enc_path} is not the one the checkpoint was trained with (identity {encoder.identity[:12]} vs {resume['encoder']['identity'][:12]})")
+
+    if engine_factory is None:
+        from . import engine as engine_mod
+
+        engine_factory = engine_mod.make_engine
+    demo_hand = paths.locate_hand(getattr(demo, "hand", ""))  # verified with it (method.md §1)
+    hand_path, _ = paths.resolve_hand(tc.hand or demo_hand)
+    profile = tc.profile or getattr(demo, "profile", "") or "physical"
+    engine, hand_label = engine_factory(str(hand_path), {"profile": profile})
+    if getattr(demo, "hand", "") and (demo_hand is None or Path(demo_hand).resolve() != Path(hand_path).resolve()):
+        log.warning("the demo was verified with %s but training simulates %s", demo.hand, hand_label)
+    object_ids = dict(zip(data.objects.names, data.objects.register(engine)))
+    return RunSetup(data, demo, demo_path, encoder, engine, object_ids, hand_path, hand_label, profile)
+
+
 class Trainer:
     """Holds everything of one run; `run()` trains up to `cfg.train.iterations`."""
 
@@ -389,13 +513,11 @@ class Trainer:
         tc = cfg.train
         self.out_dir = Path(tc.out_dir)
 
-        # Data, demo, encoder: from the checkpoint's record when resuming.
-        self.data = load_training_data(tc.meshdata, tc.trajectories, tc.objects, tc.held_out, tc.held_out_count, tc.canonicalise, tc.split_seed)
-        if resume is not None and list(resume["split"]["train"]) != list(self.data.train):
-            raise ValueError(f"resume: the checkpoint trained on {resume['split']['train']}, the data now gives {list(self.data.train)}")
-        self.demo = self._load_demo(resume)
-        self.encoder = self._load_encoder(resume)
-        self.engine = self._make_engine(engine_factory)
+        # Data, demo, encoder, engine: from the checkpoint's record when resuming.
+        setup = setup_run(cfg, resume, engine_factory)
+        self.data, self.demo, self.demo_path, self.encoder = setup.data, setup.demo, setup.demo_path, setup.encoder
+        self.engine, self.object_ids = setup.engine, setup.object_ids
+        self.hand_path, self.hand_label, self.profile = setup.hand_path, setup.hand_label, setup.profile
         self.embed = EmbeddingCache(self.encoder, self.data)
 
         torch.manual_seed(tc.seed)
@@ -410,51 +532,6 @@ class Trainer:
             self._restore(resume)
         if lr_override is not None:
             self.ppo.set_lr(lr_override)
-
-    # -- set-up ------------------------------------------------------------------------------------
-    def _load_demo(self, resume: dict | None) -> Any:
-        from . import demo as demo_mod
-
-        if resume is not None:
-            self.demo_path = resume["demo"]["path"]
-            return demo_from_record(resume["demo"])
-        self.demo_path = str(self.cfg.train.demo or demo_mod.builtin_demo_path())
-        return demo_mod.load(self.demo_path)
-
-    def _load_encoder(self, resume: dict | None) -> FrozenPointEncoder:
-        from . import paths
-
-        if self.cfg.train.encoder:
-            path = self.cfg.train.encoder
-        elif resume is not None:
-            path = paths.locate_encoder(resume["encoder"]["path"])
-        else:
-            path = paths.builtin_encoder()
-        enc = load_encoder(path)
-        if resume is not None and enc.identity != resume["encoder"]["identity"]:
-            raise ValueError(f"encoder {path} is not the one the checkpoint was trained with (identity {enc.identity[:12]} vs {resume['encoder']['identity'][:12]})")
-        return enc
-
-    def _make_engine(self, factory: Callable[..., Any] | None) -> Any:
-        """The engine with every object of the run registered.
-
-        Hand: train.hand, else the hand the demo was verified with (method.md §1: the demo must lift its
-        object in this engine), else paths.resolve_hand's default. Profile: train.profile or the demo's.
-        """
-        from . import paths
-
-        if factory is None:
-            from . import engine as engine_mod
-
-            factory = engine_mod.make_engine
-        demo_hand = paths.locate_hand(getattr(self.demo, "hand", ""))  # verified with it (method.md §1)
-        self.hand_path, _ = paths.resolve_hand(self.cfg.train.hand or demo_hand)
-        self.profile = self.cfg.train.profile or getattr(self.demo, "profile", "") or "physical"
-        engine, self.hand_label = factory(str(self.hand_path), {"profile": self.profile})
-        if getattr(self.demo, "hand", "") and (demo_hand is None or Path(demo_hand).resolve() != Path(self.hand_path).resolve()):
-            log.warning("the demo was verified with %s but training simulates %s", self.demo.hand, self.hand_label)
-        self.object_ids = dict(zip(self.data.objects.names, self.data.objects.register(engine)))
-        return engine
 
     def _restore(self, ckpt: dict) -> None:
         self.policy.load_state_dict(ckpt["policy"])
@@ -481,16 +558,13 @@ class Trainer:
         tc = self.cfg.train
         episodes = self._episodes(self.iteration)
         t0 = time.perf_counter()
-        batch = engine_batch(self.data, self.object_ids, episodes, tc.mass, tc.friction)
-        obs = self.engine.observe(batch, num_threads=tc.num_threads or None)
+        observed = observe(self.engine, self.data, self.object_ids, episodes, tc.mass, tc.friction, num_threads=tc.num_threads or None)
         t1 = time.perf_counter()
-        pose = torch.as_tensor(pose_observation(obs["palm_pose0"], obs["obj_pose0"]), dtype=torch.get_default_dtype()).to(self.device)
+        pose = torch.as_tensor(observed.pose, dtype=torch.get_default_dtype()).to(self.device)
         emb = self.embed(episodes).to(self.device, pose.dtype)
         sample = self.policy.act(pose, emb, generator=self.action_generator)
         t2 = time.perf_counter()
-        settled = np.asarray(obs["obj_pose0"], dtype=np.float64)[:, :3]
-        plans, lengths = warp_plans(self.demo, sample.action.double().cpu().numpy(), settled, batch["reset_command"])
-        result = self.engine.rollout(dict(batch, plans=plans, lengths=lengths), num_threads=tc.num_threads or None)
+        result = replay(self.engine, self.demo, observed, sample.action.double().cpu().numpy(), num_threads=tc.num_threads or None)
         reward = episode_reward(result, tc.reward)
         t3 = time.perf_counter()
         metrics = self.ppo.update(RolloutBatch.from_sample(pose, emb, sample, torch.as_tensor(reward, dtype=pose.dtype).to(self.device)))
@@ -538,11 +612,12 @@ class Trainer:
             "rng": states,
             "config": self.cfg.to_dict(),
             "demo": demo_record(self.demo, self.demo_path),
-            "encoder": {"path": str(Path(self.encoder.source).resolve()), "identity": self.encoder.identity, "latent_dim": self.encoder.latent_dim},
+            # Files as paths.portable references (checkpoints and models are shipped; readers resolve_ref them).
+            "encoder": {"path": paths.portable(self.encoder.source), "identity": self.encoder.identity, "latent_dim": self.encoder.latent_dim},
             "split": {"train": list(self.data.train), "held_out": list(self.data.held_out)},
-            "data": {"meshdata": self.data.meshdata, "trajectories": self.data.trajectories},
-            "hand": self.hand_label,
-            "hand_path": str(self.hand_path),
+            "data": {"meshdata": paths.portable(self.data.meshdata), "trajectories": paths.portable(self.data.trajectories)},
+            "hand": paths.portable_label(self.hand_label),
+            "hand_path": paths.portable(self.hand_path),
             "profile": self.profile,
             "world_size": self.world_size,
             "versions": {"torch": str(torch.__version__), "numpy": str(np.__version__)},
@@ -760,8 +835,8 @@ def _run_train(args: argparse.Namespace) -> int:
                 f"dexwarp train: {len(trainer.data.train)} objects × {tc.envs_per_object} envs = "
                 f"{len(trainer.data.train) * tc.envs_per_object} episodes per iteration on {trainer.world_size} rank(s), "
                 f"{tc.iterations} iterations (from {trainer.iteration}); held out: {', '.join(trainer.data.held_out) or 'none'}\n"
-                f"  hand: {trainer.hand_label}; profile {trainer.profile}; demo: {trainer.demo_path}; "
-                f"encoder {trainer.encoder.identity[:12]} ({trainer.encoder.source}); lr {trainer.ppo.lr:.2e}; out: {tc.out_dir}"
+                f"  hand: {trainer.hand_label}; profile {trainer.profile}; demo: {paths.portable(trainer.demo_path)}; "
+                f"encoder {trainer.encoder.identity[:12]} ({paths.portable(trainer.encoder.source)}); lr {trainer.ppo.lr:.2e}; out: {tc.out_dir}"
             )
         start = time.perf_counter()
         history = trainer.run()
