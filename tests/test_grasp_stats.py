@@ -1,0 +1,374 @@
+"""dexwarp_rs.grasp_stats: in-grasp statistics (isaac-physx.md §4) on Isaac's recorded states and on synthetic
+states with known answers, the label metrics against scipy, the fixed object halves, and the commanded-geometry
+contact model on hand-made scenes.
+
+The reference-data test is skipped with its reason without ../shared/data and fails under
+DEXWARP_REQUIRE_DATA=1 (``_support.skip_without_data``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+from scipy.stats import mannwhitneyu, spearmanr
+
+from _support import skip_without_data
+from dexwarp_rs import grasp_stats as gs
+from dexwarp_rs import paths
+
+ISAAC_TARGET_DOF = np.array([0, 1, 2, 3, 4, 5, 14, 15, 6, 8, 12, 10])
+
+
+def isaac_states_path():
+    g3 = paths.graspm3_dir()
+    path = None if g3 is None else g3 / "isaac_success_states.npz"
+    if path is None or not path.is_file():
+        skip_without_data("isaac_success_states.npz not found (set $DEXWARP_DATA or provide ../shared/data)")
+    return path
+
+
+def static_states(n: int = 1, frames: int = gs.FRAMES) -> dict[str, np.ndarray]:
+    """A hand at rest at the root with its object 10 cm in front, zero finger gap, identity orientations."""
+    q = np.zeros((n, frames, gs.NUM_DOFS))
+    quat = np.zeros((n, frames, 4))
+    quat[..., 3] = 1.0
+    pos = np.zeros((n, frames, 3))
+    pos[..., :] = (0.1, 0.0, 0.6)
+    target = np.zeros((n, frames, gs.NUM_TARGETS))
+    return {"dof_pos": q, "target": target, "obj_pos": pos, "obj_quat": quat, "target_dof": ISAAC_TARGET_DOF}
+
+
+def set_hand(states: dict[str, np.ndarray], t: slice | int, pos: np.ndarray, rot: np.ndarray) -> None:
+    """Put the hand base at world pose (pos, rot) in frames ``t`` (through the wrist DOFs)."""
+    states["dof_pos"][:, t, 0:3] = np.asarray(pos) - np.asarray(gs.HAND_ROOT)
+    states["dof_pos"][:, t, 3:6] = Rotation.from_matrix(rot).as_euler("XYZ")
+
+
+def set_object(states: dict[str, np.ndarray], t: slice | int, pos: np.ndarray, rot: np.ndarray) -> None:
+    states["obj_pos"][:, t] = pos
+    states["obj_quat"][:, t] = Rotation.from_matrix(rot).as_quat()  # scipy: xyzw
+
+
+# --- Isaac's recorded successes --------------------------------------------------------------------------------------
+def test_reproduces_isaac_physx_section_4_figures():
+    z = np.load(isaac_states_path())
+    stats = gs.grasp_stats(dict(z))
+    assert stats["episodes"] == 280 and stats["held"] == 246
+    assert round(stats["rotation_34_40_deg"], 1) == 11.3
+    assert round(stats["finger_gap_34_rad"], 3) == 0.055
+    assert round(stats["finger_gap_34_pooled_rad"], 3) == 0.057
+    assert round(stats["late_slip_share"], 2) == 0.21
+    assert round(stats["in_contact_gap_34_rad"], 2) == 0.13
+    assert [round(x, 2) for x in stats["in_contact_gap_34_rad_p10_p90"]] == [0.08, 0.23]
+    assert [round(stats["finger_gap_held_rad"][str(f)], 3) for f in (35, 40, 50, 60, 69)] == \
+        [0.056, 0.038, 0.031, 0.029, 0.023]
+    assert round(stats["rotation_34_69_deg"], 1) == 18.3
+    assert round(stats["rel_z_34_40_mm"], 1) == -3.8
+    assert round(stats["closing_rise_0_34_mm"], 1) == 1.7
+
+    # The same figures by the isaac-physx.md §4 snippet, computed independently of the module.
+    q, tg, p, qu = z["dof_pos"], z["target"], z["obj_pos"], z["obj_quat"]
+    rel_z = p[..., 2] - (q[..., 2] + 0.6)
+    held = rel_z[:, 69] - rel_z[:, 34] > -0.2
+    rot = np.degrees(2 * np.arccos(np.clip(np.abs((qu[:, 34] * qu[:, 40]).sum(-1)), 0, 1)))
+    gap = tg[:, :, 6:] - q[:, :, z["target_dof"][6:]]
+    late = np.abs(rel_z[:, 69] - rel_z[:, 40]) >= 0.02
+    assert stats["rotation_34_40_deg"] == pytest.approx(np.median(rot[held]), abs=0.01)
+    assert stats["finger_gap_34_rad"] == pytest.approx(np.median(np.median(gap[:, 34], axis=1)), abs=1e-6)
+    assert stats["late_slip_share"] == pytest.approx(late.mean())
+    # The in-hand quantities by scipy's rotations: the object position in the hand base frame.
+    hand_r = Rotation.from_euler("XYZ", q[..., 3:6].reshape(-1, 3).astype(float)).as_matrix().reshape(280, 70, 3, 3)
+    p_h = np.einsum("ntji,ntj->nti", hand_r, p - (q[..., 0:3] + [0, 0, 0.6]))
+    assert stats["slip_in_hand_34_40_mm"] == pytest.approx(
+        1e3 * np.median(np.linalg.norm(p_h[:, 40] - p_h[:, 34], axis=-1)[held]), rel=1e-5)
+    late_3d = np.linalg.norm(p_h[:, 69] - p_h[:, 40], axis=-1) >= 0.02
+    assert stats["late_slip_share_3d"] == pytest.approx(late_3d.mean())
+
+
+# --- synthetic states with known answers -----------------------------------------------------------------------------
+def test_known_rotation_about_an_axis_is_measured_in_degrees():
+    s = static_states()
+    r = Rotation.from_rotvec(np.radians(25.0) * np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5]))
+    set_object(s, slice(gs.SETTLE_FRAME, None), (0.1, 0.0, 0.6), r.as_matrix())
+    ep = gs.per_episode(s)
+    assert ep["rotation_deg"][0] == pytest.approx(25.0, abs=1e-9)
+    assert ep["rotation_in_hand_deg"][0] == pytest.approx(25.0, abs=1e-9)
+    assert ep["slip_mm"][0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_known_slip_in_a_rotated_hand_is_measured_in_the_hand_frame():
+    s = static_states()
+    hand_r = Rotation.from_euler("XYZ", [0.3, -1.1, 2.0]).as_matrix()
+    hand_p = np.array([0.05, -0.02, 0.75])
+    set_hand(s, slice(None), hand_p, hand_r)
+    offset = np.array([0.0, 0.01, 0.08])  # object in the hand frame
+    d = np.array([0.003, -0.004, 0.0])  # slip in the hand frame between 34 and 40: 5 mm
+    set_object(s, slice(None), hand_p + hand_r @ offset, hand_r)
+    set_object(s, slice(gs.SETTLE_FRAME, None), hand_p + hand_r @ (offset + d), hand_r)
+    ep = gs.per_episode(s)
+    assert ep["slip_mm"][0] == pytest.approx(5.0, abs=1e-9)
+    assert ep["rotation_deg"][0] == pytest.approx(0.0, abs=1e-6)
+    # rel_z is the world-z part of the same displacement
+    assert ep["rel_z_slip_mm"][0] == pytest.approx(1e3 * (hand_r @ d)[2], abs=1e-9)
+
+
+def test_object_moving_rigidly_with_a_turning_hand_has_no_in_hand_rotation_or_slip():
+    s = static_states()
+    offset = np.array([0.02, 0.0, 0.09])
+    turn = Rotation.from_rotvec([0.0, 0.0, np.radians(40.0)]).as_matrix()
+    lift = np.array([0.0, 0.0, 0.3])
+    for t, (p, r) in enumerate([(np.array([0.0, 0.0, 0.7]), np.eye(3))] * gs.SETTLE_FRAME
+                               + [(np.array([0.0, 0.0, 0.7]) + lift, turn)] * (gs.FRAMES - gs.SETTLE_FRAME)):
+        set_hand(s, t, p, r)
+        set_object(s, t, p + r @ offset, r)
+    ep = gs.per_episode(s)
+    assert ep["rotation_deg"][0] == pytest.approx(40.0, abs=1e-6)  # the world-frame figure sees the hand's turn
+    assert ep["rotation_in_hand_deg"][0] == pytest.approx(0.0, abs=1e-6)
+    assert ep["slip_mm"][0] == pytest.approx(0.0, abs=1e-6)
+    assert ep["late_slip_3d_m"][0] == pytest.approx(0.0, abs=1e-9)
+    assert bool(ep["held"][0])
+
+
+def test_late_slip_and_held_thresholds():
+    s = static_states(3)
+    s["obj_pos"][0, gs.END_FRAME:, 2] -= 0.019  # below the 2 cm late slip
+    s["obj_pos"][1, gs.END_FRAME:, 2] -= 0.021  # late slip, still held
+    s["obj_pos"][2, gs.END_FRAME:, 2] -= 0.25  # fell more than 20 cm behind the hand: not held
+    ep = gs.per_episode(s)
+    assert ep["held"].tolist() == [True, True, False]
+    stats = gs.summarize(ep)
+    assert stats["late_slip_share"] == pytest.approx(2 / 3)
+    assert stats["late_slip_share_3d"] == pytest.approx(2 / 3)
+    assert stats["held"] == 2
+
+
+def test_finger_gap_median_and_in_contact_mean():
+    s = static_states(2)
+    gaps = np.array([[0.2, 0.1, 0.0, 0.005, 0.3, 0.02], [0.0] * 6])
+    driven = ISAAC_TARGET_DOF[6:]
+    s["target"][:, gs.GRASP_FRAME, 6:] = 0.5
+    s["dof_pos"][:, gs.GRASP_FRAME, driven] = 0.5 - gaps
+    ep = gs.per_episode(s)
+    assert ep["gap_rad_34"] == pytest.approx([np.median(gaps[0]), 0.0])
+    assert ep["gap_in_contact_rad"][0] == pytest.approx(np.mean([0.2, 0.1, 0.3, 0.02]))
+    assert math.isnan(ep["gap_in_contact_rad"][1])  # no finger short of its target by > 0.01: left out
+    stats = gs.summarize(ep)
+    assert stats["in_contact_gap_34_rad"] == pytest.approx(np.mean([0.2, 0.1, 0.3, 0.02]))
+    assert stats["finger_gap_34_pooled_rad"] == pytest.approx(np.median(gaps))
+
+
+def test_nan_episode_is_not_held_and_is_left_out_of_medians_and_shares():
+    s = static_states(2)
+    s["obj_pos"][1, 50:] = np.nan  # a diverged episode
+    s["dof_pos"][1, 50:] = np.nan
+    ep = gs.per_episode(s)
+    assert ep["held"].tolist() == [True, False]
+    stats = gs.summarize(ep)
+    assert stats["late_slip_episodes"] == 1 and stats["late_slip_share"] == 0.0
+    assert stats["finger_gap_held_rad"]["69"] == 0.0
+
+
+def random_rotation(draw_vec) -> np.ndarray:
+    return Rotation.from_rotvec(np.asarray(draw_vec)).as_matrix()
+
+
+vec3 = st.tuples(*[st.floats(-2.0, 2.0, allow_nan=False)] * 3)
+
+
+@settings(max_examples=40, deadline=None)
+@given(hand_rv=vec3, obj_rv=vec3, slip=vec3, spin=vec3, g_rv=vec3, g_t=vec3)
+def test_rotation_and_slip_are_invariant_to_a_common_rigid_transform(hand_rv, obj_rv, slip, spin, g_rv, g_t):
+    s = static_states()
+    hand_r0 = random_rotation(hand_rv)
+    offset = np.array([0.03, -0.01, 0.09])
+    for t in range(gs.FRAMES):
+        hp = np.array([0.0, 0.1, 0.7 + 0.004 * t])
+        hr = random_rotation(np.asarray(spin) * t / gs.FRAMES) @ hand_r0
+        d = np.asarray(slip) * 0.01 * (t >= gs.SETTLE_FRAME) + np.asarray(slip)[::-1] * 0.01 * (t >= gs.END_FRAME)
+        orot = random_rotation(np.asarray(obj_rv) * (t >= gs.SETTLE_FRAME))
+        set_hand(s, t, hp, hr)
+        set_object(s, t, hp + hr @ (offset + d), hr @ orot)
+    g_r, g_p = random_rotation(g_rv), np.asarray(g_t) * 0.1
+    moved = {k: v.copy() for k, v in s.items()}
+    base_p, base_r = gs.hand_base_pose(s["dof_pos"])
+    new_r = np.einsum("ij,ntjk->ntik", g_r, base_r)
+    moved["dof_pos"][..., 0:3] = np.einsum("ij,ntj->nti", g_r, base_p) + g_p - np.asarray(gs.HAND_ROOT)
+    moved["dof_pos"][..., 3:6] = Rotation.from_matrix(new_r.reshape(-1, 3, 3)).as_euler("XYZ").reshape(1, -1, 3)
+    moved["obj_pos"] = np.einsum("ij,ntj->nti", g_r, s["obj_pos"]) + g_p
+    obj_r = Rotation.from_quat(s["obj_quat"].reshape(-1, 4)).as_matrix()
+    moved["obj_quat"] = Rotation.from_matrix(g_r @ obj_r).as_quat().reshape(1, -1, 4)
+    a, b = gs.per_episode(s), gs.per_episode(moved)
+    for key in ("rotation_deg", "rotation_in_hand_deg", "rotation_to_end_deg", "slip_mm", "late_slip_3d_m"):
+        assert b[key][0] == pytest.approx(a[key][0], abs=1e-6), key
+    # the in-hand slip is the slip that was put in
+    assert a["slip_mm"][0] == pytest.approx(1e3 * np.linalg.norm(np.asarray(slip) * 0.01), abs=1e-6)
+
+
+@settings(max_examples=30, deadline=None)
+@given(angles=vec3)
+def test_euler_matrix_is_intrinsic_xyz(angles):
+    expected = Rotation.from_euler("XYZ", angles).as_matrix()
+    assert np.allclose(gs.euler_xyz_to_matrix(np.asarray(angles)), expected, atol=1e-12)
+    q = Rotation.from_euler("XYZ", angles).as_quat()
+    assert np.allclose(gs.quat_xyzw_to_matrix(q), expected, atol=1e-12)
+
+
+# --- bad input -------------------------------------------------------------------------------------------------------
+def test_missing_or_misshapen_arrays_name_the_file_and_field(tmp_path):
+    s = static_states(2)
+    bad = tmp_path / "no_quat.npz"
+    np.savez(bad, object=np.array(["a", "b"]), traj_index=np.array([0, 1]),
+             **{k: v for k, v in s.items() if k != "obj_quat"})
+    with pytest.raises(ValueError, match=r"no_quat\.npz.*'obj_quat'"):
+        gs.load_states(bad)
+    s2 = dict(s, target=s["target"][:, :, :11])
+    with pytest.raises(ValueError, match=r"'target' must have shape \(N, T, 12\)"):
+        gs.per_episode(s2)
+    with pytest.raises(ValueError, match="70 frames"):
+        gs.per_episode({k: (v[:, :50] if v.ndim == 3 else v) for k, v in s.items()})
+    with pytest.raises(ValueError, match="'target_dof'"):
+        gs.per_episode(dict(s, target_dof=np.arange(11)))
+    with pytest.raises(FileNotFoundError, match="missing.npz"):
+        gs.load_states(tmp_path / "missing.npz")
+
+
+# --- label metrics ---------------------------------------------------------------------------------------------------
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 5), st.booleans()), min_size=2, max_size=40))
+def test_auc_equals_mann_whitney_u(pairs):
+    score = np.array([p[0] for p in pairs], dtype=float)  # small integers: many ties
+    y = np.array([p[1] for p in pairs])
+    got = gs.auc(score, y)
+    if y.all() or not y.any():
+        assert got is None
+        return
+    u = mannwhitneyu(score[y], score[~y]).statistic
+    assert got == pytest.approx(u / (y.sum() * (~y).sum()))
+
+
+def test_auc_ranks_nan_scores_lowest():
+    assert gs.auc(np.array([np.nan, 0.1, 0.3]), np.array([False, False, True])) == 1.0
+    assert gs.auc(np.array([np.nan, 0.1, 0.3]), np.array([True, False, False])) == 0.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 4), st.integers(0, 6)), min_size=3, max_size=30))
+def test_spearman_matches_scipy(pairs):
+    a = np.array([p[0] for p in pairs], dtype=float)
+    b = np.array([p[1] for p in pairs], dtype=float)
+    got = gs.spearman(a, b)
+    if a.std() == 0 or b.std() == 0:
+        assert got is None
+    else:
+        assert got == pytest.approx(spearmanr(a, b).statistic, abs=1e-12)
+
+
+def test_label_metrics():
+    ours = np.array([1, 1, 0, 1, 0, 0, 1], dtype=bool)
+    isaac = np.array([1, 1, 1, 0, 0, 0, 0], dtype=bool)
+    m = gs.label_metrics(ours, isaac)
+    assert m["success_recall"] == pytest.approx(2 / 3)
+    assert m["failure_recall"] == pytest.approx(2 / 4)
+    assert m["balanced_accuracy"] == pytest.approx((2 / 3 + 2 / 4) / 2)
+    assert m["agreement"] == pytest.approx(4 / 7)
+
+
+# --- object halves ---------------------------------------------------------------------------------------------------
+def test_object_half_is_a_fixed_seeded_split():
+    names = [f"obj{i:02d}" for i in range(60)]
+    a, b = gs.object_half(names)
+    assert len(a) == len(b) == 30 and not set(a) & set(b) and set(a) | set(b) == set(names)
+    assert gs.object_half(list(reversed(names))) == (a, b)  # input order does not matter
+    perm = np.random.default_rng(0).permutation(60)
+    assert a == sorted(sorted(names)[i] for i in perm[:30])
+    assert gs.object_half(names, seed=1) != (a, b)
+
+
+# --- commanded geometry ----------------------------------------------------------------------------------------------
+def test_palm_normal_z():
+    assert gs.palm_normal_z(np.zeros(3)) == pytest.approx(0.0)  # palm faces +x: a side grasp
+    assert gs.palm_normal_z(np.array([0.0, math.pi / 2, 0.0])) == pytest.approx(-1.0)  # +x turned to −z: top-down
+    assert gs.palm_normal_z(np.array([0.0, -math.pi / 2, 0.0])) == pytest.approx(1.0)
+    # a yaw about the hand's own z (after the pitch) tips the palm normal by that angle
+    assert gs.palm_normal_z(np.array([0.0, -math.pi / 2, 0.3])) == pytest.approx(math.cos(0.3))
+
+
+TOY_HAND = {
+    "root_pos": [0.0, 0.0, 0.6],
+    "links": [{"name": "root", "colliders": []}, {"name": "palm", "colliders": []},
+              {"name": "thumb_tip", "colliders": [{"type": "hull", "pos": [0, 0, 0], "quat_xyzw": [0, 0, 0, 1],
+                                                   "points": [[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]]}]},
+              {"name": "index_tip", "colliders": [{"type": "box", "pos": [0, 0, 0.05], "quat_xyzw": [0, 0, 0, 1],
+                                                   "half_extents": [0.005, 0.005, 0.005]}]}],
+    "joints": [{"name": "x", "kind": "prismatic", "parent": 0, "child": 1, "pos": [0, 0, 0],
+                "quat_xyzw": [0, 0, 0, 1], "axis": [1, 0, 0], "lower": -5, "upper": 5, "command": {"action": 0}},
+               {"name": "thumb", "kind": "revolute", "parent": 1, "child": 2, "pos": [0, 0.1, 0],
+                "quat_xyzw": [0, 0, 0, 1], "axis": [0, 0, 1], "lower": 0, "upper": 1, "command": {"action": 6}},
+               {"name": "index", "kind": "revolute", "parent": 1, "child": 3, "pos": [0, -0.1, 0],
+                "quat_xyzw": [0, 0, 0, 1], "axis": [1, 0, 0], "lower": 0, "upper": 2,
+                "command": {"coupled": 1, "ratio": 2.0}}],
+}
+
+
+def test_hand_fk_places_links_by_origin_and_motion():
+    q = np.array([0.2, 0.5, 1.0])
+    pos, rot = gs.hand_fk(TOY_HAND, q)
+    assert np.allclose(pos[1], [0.2, 0.0, 0.6])
+    assert np.allclose(pos[2], [0.2, 0.1, 0.6]) and np.allclose(rot[2], Rotation.from_rotvec([0, 0, 0.5]).as_matrix())
+    assert np.allclose(rot[3], Rotation.from_rotvec([1.0, 0, 0]).as_matrix())
+    # the coupled joint follows ratio × its driver and is clamped to its limits
+    qc = gs.command_joint_positions(TOY_HAND, np.array([0.1, 0, 0, 0, 0, 0, 0.8, 0, 0, 0, 0, 0]), 0.0)
+    assert np.allclose(qc, [0.1, 0.8, 1.6])
+    qc = gs.command_joint_positions(TOY_HAND, np.array([0.1, 0, 0, 0, 0, 0, 1.5, 0, 0, 0, 0, 0]), 0.0)
+    assert np.allclose(qc, [0.1, 1.0, 2.0])
+
+
+def cube(half: float) -> np.ndarray:
+    return np.array([[x, y, z] for x in (-half, half) for y in (-half, half) for z in (-half, half)])
+
+
+def toy_commands(x: float) -> np.ndarray:
+    c = np.zeros((40, 12))
+    c[:, 0] = x
+    return c
+
+
+def test_commanded_contacts_find_the_pieces_the_links_enter():
+    # piece 0: a cube around the thumb tip at (0, 0.1, 0.6); piece 1: a cube around the index box at (0, −0.1, 0.65)
+    pieces = [cube(0.02) + [0, 0.1, 0], cube(0.02) + [0, -0.1, 0.05]]
+    planes = gs.piece_planes(pieces)
+    at = np.array([0.0, 0.0, 0.6])
+    c = gs.commanded_contacts(TOY_HAND, toy_commands(0.0), 0.0, planes, 1.0, at, np.eye(3))
+    assert c["fingers"]["thumb"] == 0 and c["fingers"]["index"] == 1
+    assert c["n_fingers"] == 2 and c["n_on_piece0"] == 1 and c["thumb"] and c["inside_before"]
+    # the same scene scaled ×2 about the object origin: the thumb piece moves to y = 0.2, out of reach
+    c = gs.commanded_contacts(TOY_HAND, toy_commands(0.0), 0.0, planes, 2.0, at, np.eye(3))
+    assert c["fingers"]["thumb"] is None
+    # the hand commanded 1 m away touches nothing
+    c = gs.commanded_contacts(TOY_HAND, toy_commands(1.0), 0.0, planes, 1.0, at, np.eye(3))
+    assert c["n_fingers"] == 0 and not c["thumb"] and not c["inside_before"]
+    # the object turned half a turn about z swaps the pieces
+    c = gs.commanded_contacts(TOY_HAND, toy_commands(0.0), 0.0, planes, 1.0, at,
+                              Rotation.from_rotvec([0, 0, math.pi]).as_matrix())
+    assert c["fingers"]["thumb"] is None and c["fingers"]["index"] is None  # the cubes now sit at the wrong z/y
+    masks = gs.subset_masks([c, gs.commanded_contacts(TOY_HAND, toy_commands(0.0), 0.0, planes, 1.0, at,
+                                                      np.eye(3))])
+    assert masks["at_most_2_fingers"].tolist() == [True, True]
+    assert masks["no_thumb"].tolist() == [True, False]
+    assert masks["no_finger_on_piece0"].tolist() == [True, False]
+    assert masks["side_grasp"].tolist() == [True, True]  # zero wrist angles: the palm faces +x
+
+
+def test_contacts_only_count_up_to_the_grasp_frame():
+    pieces = [cube(0.02) + [0.5, 0.1, 0]]
+    c_ = toy_commands(0.0)
+    c_[gs.GRASP_FRAME_COMMANDED + 1:, 0] = 0.5  # reaches the piece only after the grasp frame
+    c = gs.commanded_contacts(TOY_HAND, c_, 0.0, gs.piece_planes(pieces), 1.0, np.array([0, 0, 0.6]), np.eye(3))
+    assert c["n_fingers"] == 0
+    c_[gs.PRE_CLOSURE_FRAME:, 0] = 0.5  # from frame 25 on: touching, but not before the closure
+    c = gs.commanded_contacts(TOY_HAND, c_, 0.0, gs.piece_planes(pieces), 1.0, np.array([0, 0, 0.6]), np.eye(3))
+    assert c["thumb"] and not c["inside_before"]
