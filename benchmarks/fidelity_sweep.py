@@ -6,7 +6,10 @@ how the hand holds the object (``replay.hold_metrics`` over plan frames 36–55:
 stay short of their targets, Isaac's ≈0.11 rad per the fidelity notes, and the hand–object normal force and
 deepest penetration from `trace_contact`; medians over the episodes that succeed here).
 
-    python benchmarks/fidelity_sweep.py '[{}, {"solver": {"substeps": 8}}]' --stride 3
+    python benchmarks/fidelity_sweep.py '[{}, {"solver": {"substeps": 8}}]' --stride 2 --half A --json sweep.json
+
+Besides the agreement it prints the balanced accuracy (mean of the recalls of Isaac's successes and failures) and
+the AUC of the final lift against Isaac's labels (how well the engine *ranks* grasps, whatever its threshold).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from collections import Counter
 
 import numpy as np
 
-from dexwarp_rs import data, engine, objects, paths, replay
+from dexwarp_rs import data, engine, grasp_stats, objects, paths, replay
 
 
 def main() -> None:
@@ -27,12 +30,21 @@ def main() -> None:
     ap.add_argument("--profile", default="challenge", choices=("physical", "challenge"))
     ap.add_argument("--stride", type=int, default=1, help="use every STRIDE-th labelled trajectory")
     ap.add_argument("--hand", default=None)
+    ap.add_argument("--objects", default=None, help="comma-separated object names (default: all)")
+    ap.add_argument("--json", dest="json_path", default=None, help="write every row's figures to this JSON file")
+    ap.add_argument("--half", default="all", choices=("A", "B", "all"),
+                    help="the fixed seeded half of the objects (grasp_stats.object_half): settings are chosen on A")
     args = ap.parse_args()
     g3 = paths.graspm3_dir()
     if g3 is None:
         raise SystemExit("no GraspM3 data: set $DEXWARP_DATA")
     labels = data.load_labels(g3 / "isaac_replay_labels.json")
     names = data.list_objects(g3 / "trajectories")
+    if args.objects:
+        names = [n for n in names if n in set(args.objects.split(","))]
+    if args.half != "all":
+        names = grasp_stats.object_half(names)[0 if args.half == "A" else 1]
+    rows = []
     for override in json.loads(args.configs):
         cfg = {"profile": args.profile, **override}
         eng, hand = engine.make_engine(args.hand, cfg)
@@ -46,15 +58,29 @@ def main() -> None:
         t0 = time.perf_counter()
         res = eng.rollout(batch, record=np.ones(len(sel), dtype=bool))
         ok = res["success"].astype(bool)
+        isaac = np.array([lab[i].label == "success" for i in sel])
         conf = replay.confusion(ok, [lab[i].label for i in sel])
-        hold = replay.hold_medians(replay.hold_metrics(eng.describe_hand()["joints"], batch["plans"], batch["lengths"],
-                                                       res["trace_joint_pos"], res["trace_contact"]), ok)
+        # An episode that diverged before its first control step has no trace: traces are indexed by trace_index.
+        ti = res["trace_index"]
+        hold = replay.hold_medians(replay.hold_metrics(eng.describe_hand()["joints"], batch["plans"][ti],
+                                                       batch["lengths"][ti], res["trace_joint_pos"],
+                                                       res["trace_contact"]), ok[ti])
+        lm = grasp_stats.label_metrics(ok, isaac)
+        fail_recall, balanced = lm["failure_recall"], lm["balanced_accuracy"]
+        auc = grasp_stats.auc(res["final_lift"], isaac)
         print(f"{json.dumps(override)}: n={conf['labelled']} agreement={conf['agreement']:.3f} "
+              f"balanced={balanced:.3f} failures_reproduced={fail_recall:.3f} auc_final_lift={auc:.3f} "
               f"isaac_successes_reproduced={conf['isaac_successes_reproduced']:.3f} "
               f"success={conf['dexwarp_success_rate_on_labelled']:.3f} "
               f"finger_gap_rad={hold['finger_gap_rad']:.4f} hold_force_N={hold['hold_force_N']:.0f} "
               f"hold_depth_mm={1e3 * hold['hold_depth_m']:.1f} "
               f"diverged={int(np.sum(res['status'] != 0))} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        rows.append({"override": override, "half": args.half, "stride": args.stride, **conf,
+                     "failure_recall": fail_recall, "balanced_accuracy": balanced, "auc_final_lift": auc, **hold,
+                     "diverged": int(np.sum(res["status"] != 0))})
+        if args.json_path:
+            with open(args.json_path, "w") as f:
+                json.dump(rows, f, indent=1)
         reasons = Counter(r.split(":")[0] for r, s in zip(res["status_reason"], res["status"]) if s != 0)
         if reasons:
             print("  diverged because: " + "; ".join(f"{n}× {r}" for r, n in reasons.most_common(3)), flush=True)

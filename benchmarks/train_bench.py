@@ -1,8 +1,19 @@
-"""Training throughput of `dexwarp train`: episodes per second and the share of time in simulation vs learning.
+"""Training throughput of `dexwarp train`: episodes per second and the share of time in simulation vs learning,
+with and without the engine's warm-up reuse and early stop, measured in the same run.
 
-Runs a few iterations of the real trainer on the built-in assets (or --meshdata/--trajectories) and
-reports, per iteration and in total, the time spent in the engine (observe + warp + rollout) and in
-learning (encode + act + PPO update). Keep it short on shared machines:
+Runs a few iterations of the real trainer on the built-in assets (or --meshdata/--trajectories) once per
+variant, each from the same seed, and reports per variant the time spent in the engine (observe + warp +
+rollout) and in learning (encode + act + PPO update), episodes/s over the whole iteration and over the
+simulation alone, the ratio to the baseline, and whether the run's outcomes are identical to the baseline's
+(every per-iteration metric except timings, and the final policy weights, bit for bit):
+
+- `baseline`: `train.warmup_cache = 0`, no early stop: every episode's reset and warm-up simulated twice
+  (observe, then rollout from scratch), as before the warm-up cache;
+- `reuse`: the warm-up cache (`train.warmup_cache`, default 512): rollouts continue from the worlds observe
+  left, and iterations of a rotation window (`train.rotate_every`) observe their episodes from the cache;
+- `reuse+early_stop`: also `train.early_stop` (outcome-preserving on the built-in assets, not provably).
+
+Keep it short on shared machines:
 
     python benchmarks/train_bench.py --objects 4 --envs-per-object 4 --iterations 3
 """
@@ -10,11 +21,34 @@ learning (encode + act + PPO update). Keep it short on shared machines:
 from __future__ import annotations
 
 import argparse
+import copy
+import dataclasses
 import json
 import os
 import sys
 import tempfile
 import time
+from pathlib import Path
+
+TIMING_KEYS = ("sim_seconds", "learn_seconds", "episodes_per_second")
+VARIANTS = {"baseline": dict(warmup_cache=0, early_stop=False), "reuse": dict(early_stop=False), "reuse+early_stop": dict(early_stop=True)}
+
+
+def run_variant(cfg, overrides: dict) -> tuple[list[dict], float, float, dict]:
+    """(history, setup seconds, wall seconds of the iterations, final policy weights) of one training run."""
+    from dexwarp_rs.train import Trainer
+
+    cfg = copy.deepcopy(cfg)
+    cfg.train = dataclasses.replace(cfg.train, **overrides)
+    with tempfile.TemporaryDirectory() as out:
+        cfg.train.out_dir = out
+        t0 = time.perf_counter()
+        trainer = Trainer(cfg, progress=False)
+        setup = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        history = trainer.run()
+        wall = time.perf_counter() - t1
+    return history, setup, wall, {k: v.detach().clone() for k, v in trainer.policy.state_dict().items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,54 +60,80 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trajectories", default="")
     p.add_argument("--epochs", type=int, help="PPO epochs (default: the config's)")
     p.add_argument("--minibatches", type=int, help="PPO minibatches (default: the config's)")
+    p.add_argument("--torch-threads", type=int, help="torch.set_num_threads (default: torch's)")
+    p.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS), help="the first is the reference of the ratios")
     p.add_argument("--config", help="a run config TOML to start from")
     p.add_argument("--json", help="write the result here")
     args = p.parse_args(argv)
 
-    from dexwarp_rs.config import load_config
-    from dexwarp_rs.train import Trainer, _episode_files, default_sources
+    import torch
 
+    from dexwarp_rs.config import load_config
+    from dexwarp_rs.train import _episode_files, default_sources
+
+    if args.torch_threads:
+        torch.set_num_threads(args.torch_threads)
     cfg = load_config(args.config)
     traj = args.trajectories or str(default_sources()[1])
-    names = tuple(list(_episode_files(__import__("pathlib").Path(traj)))[: args.objects])
-    with tempfile.TemporaryDirectory() as out:
-        cfg.train.meshdata, cfg.train.trajectories = args.meshdata, args.trajectories
-        cfg.train.objects, cfg.train.held_out, cfg.train.held_out_count = names, (), 0
-        cfg.train.envs_per_object = args.envs_per_object
-        cfg.train.iterations = args.iterations
-        cfg.train.checkpoint_every = 10**6  # only the final checkpoint
-        cfg.train.out_dir = out
-        if args.epochs:
-            cfg.ppo.epochs = args.epochs
-        if args.minibatches:
-            cfg.ppo.minibatches = args.minibatches
-        t0 = time.perf_counter()
-        trainer = Trainer(cfg, progress=False)
-        setup = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        history = trainer.run()
-        wall = time.perf_counter() - t1
-    sim = sum(m["sim_seconds"] for m in history)
-    learn = sum(m["learn_seconds"] for m in history)
-    episodes = sum(m["episodes"] for m in history)
+    names = tuple(list(_episode_files(Path(traj)))[: args.objects])
+    cfg.train.meshdata, cfg.train.trajectories = args.meshdata, args.trajectories
+    cfg.train.objects, cfg.train.held_out, cfg.train.held_out_count = names, (), 0
+    cfg.train.envs_per_object = args.envs_per_object
+    cfg.train.iterations = args.iterations
+    cfg.train.checkpoint_every = 10**6  # only the final checkpoint
+    if args.epochs:
+        cfg.ppo.epochs = args.epochs
+    if args.minibatches:
+        cfg.ppo.minibatches = args.minibatches
+
+    variants: dict[str, dict] = {}
+    reference = None
+    for name in args.variants:
+        history, setup, wall, weights = run_variant(cfg, VARIANTS[name])
+        sim = sum(m["sim_seconds"] for m in history)
+        learn = sum(m["learn_seconds"] for m in history)
+        episodes = sum(m["episodes"] for m in history)
+        outcome = [{k: v for k, v in m.items() if k not in TIMING_KEYS} for m in history]
+        r = {
+            "train": {k: getattr(cfg.train, k) if k not in VARIANTS[name] else VARIANTS[name][k] for k in ("warmup_cache", "early_stop")},
+            "episodes": int(episodes),
+            "setup_seconds": round(setup, 2),
+            "wall_seconds": round(wall, 2),
+            "episodes_per_second": round(episodes / wall, 3),
+            "sim_seconds": round(sim, 2),
+            "sim_episodes_per_second": round(episodes / sim, 3),
+            "learn_seconds": round(learn, 2),
+            "sim_share": round(sim / (sim + learn), 3),
+            "per_iteration": [{k: round(m[k], 3) for k in ("sim_seconds", "learn_seconds", "episodes_per_second", "success_rate", "held_rate")} for m in history],
+        }
+        if reference is None:
+            reference = (name, outcome, weights, r)
+        else:
+            ref_name, ref_outcome, ref_weights, ref = reference
+            # NaN-safe, bitwise: repr of every metric, and the weights' bytes.
+            r["identical_metrics_to_" + ref_name] = repr(outcome) == repr(ref_outcome)
+            r["identical_weights_to_" + ref_name] = all(torch.equal(weights[k], ref_weights[k]) for k in ref_weights)
+            r["speedup_vs_" + ref_name] = round(r["episodes_per_second"] / ref["episodes_per_second"], 3)
+            r["sim_speedup_vs_" + ref_name] = round(r["sim_episodes_per_second"] / ref["sim_episodes_per_second"], 3)
+        variants[name] = r
     result = {
         "objects": len(names),
         "envs_per_object": args.envs_per_object,
         "iterations": args.iterations,
-        "episodes": int(episodes),
-        "setup_seconds": round(setup, 2),
-        "wall_seconds": round(wall, 2),
-        "episodes_per_second": round(episodes / wall, 3),
-        "sim_seconds": round(sim, 2),
-        "learn_seconds": round(learn, 2),
-        "sim_share": round(sim / (sim + learn), 3),
-        "learn_share": round(learn / (sim + learn), 3),
-        "per_iteration": [{k: round(m[k], 3) for k in ("sim_seconds", "learn_seconds", "episodes_per_second", "success_rate")} for m in history],
+        "rotate_every": cfg.train.rotate_every,
+        "variants": variants,
         "cpu_count": os.cpu_count(),
-        "torch_threads": __import__("torch").get_num_threads(),
+        "torch_threads": torch.get_num_threads(),
     }
     text = json.dumps(result, indent=2)
     print(text)
+    print()
+    ref_name = args.variants[0]
+    print(f"{'variant':<18} {'episodes/s':>10} {'sim episodes/s':>15} {'sim share':>9}  vs {ref_name} (all / sim)  identical")
+    for name, r in variants.items():
+        ratio = f"{r.get('speedup_vs_' + ref_name, 1.0):.2f}× / {r.get('sim_speedup_vs_' + ref_name, 1.0):.2f}×"
+        same = "" if name == ref_name else str(r["identical_metrics_to_" + ref_name] and r["identical_weights_to_" + ref_name])
+        print(f"{name:<18} {r['episodes_per_second']:>10.3f} {r['sim_episodes_per_second']:>15.3f} {r['sim_share']:>9.3f}  {ratio:>22}  {same}")
     if args.json:
         with open(args.json, "w") as fh:
             fh.write(text + "\n")

@@ -233,6 +233,17 @@ class TrainConfig:
     # Rayon threads of the engine (0 = every core). Results do not depend on it; it lets a long run leave
     # cores free for other work.
     num_threads: int = 0
+    # Worlds after warm-up the engine keeps (`Engine(warmup_cache=...)`, rollout.rs "Warm-up reuse"): the
+    # rollout of an observed episode continues from its cached warm-up instead of simulating it again, and
+    # an episode replayed in a later iteration of its rotation window is not warmed up again. Results are
+    # bitwise identical. ≥ the episodes of an iteration (per rank) for full reuse; 90–200 kB each with the
+    # built-in objects; 0 = off.
+    warmup_cache: int = 512
+    # Stop an episode once the object was lifted, dropped and lies still out of the hand's reach for 3
+    # control steps (TaskConfig.early_stop, rollout.rs). Not provably outcome-preserving (an open-loop plan
+    # could bring the hand back), so off by default; on the built-in assets success and held were identical
+    # (tests/test_warmup_reuse.py).
+    early_stop: bool = False
     checkpoint_every: int = 10  # iterations; the last iteration is always checkpointed
 
     def validate(self) -> None:
@@ -244,6 +255,7 @@ class TrainConfig:
         if not isinstance(self.split_seed, int) or self.split_seed < -1:
             raise ConfigError(f"train.split_seed: expected -1 (sorted) or a seed >= 0, got {self.split_seed!r}")
         _nonneg_int(self, "num_threads")
+        _nonneg_int(self, "warmup_cache")
         if self.reward not in REWARD_KINDS:
             raise ConfigError(f"train.reward: {self.reward!r} is not one of {list(REWARD_KINDS)}")
         _positive_float(self, "mass")

@@ -2,11 +2,12 @@
 
 One iteration, for the episodes of this rank (every training object × `envs_per_object` envs):
 
-    engine.observe(batch)                    reset + warm-up → palm pose, object pose (settled)
+    engine.observe(batch)                    reset + warm-up → palm pose, object pose (settled); the engine
+                                             keeps each world after warm-up (train.warmup_cache)
     obs = poses + frozen embedding           the embedding of the object's cloud at the episode's scale
     ã ~ π(· | obs), a = tanh(ã)              one decision per episode
     plans = warp_plans(demo, a, settled object position, reset command)
-    engine.rollout(batch + plans)            open-loop replay → success, held
+    engine.rollout(batch + plans)            open-loop replay from the kept worlds → success, held
     r = reward(success, held)                success ∧ held by default (§3)
     PPO update                               gradients / KL / advantage statistics all-reduced across ranks
 
@@ -288,7 +289,12 @@ class Observed:
 
 def observe(engine: Any, data: TrainingData, object_ids: dict[str, int], episodes: list[tuple[str, int]], mass: np.ndarray | float, friction: np.ndarray | float, num_threads: int | None = None) -> Observed:
     """Reset + warm-up of `episodes` (engine.observe): the first half of an episode, shared by training,
-    evaluation and the Gymnasium environment so that all three see and replay exactly the same thing."""
+    evaluation and the Gymnasium environment so that all three see and replay exactly the same thing.
+
+    The engine keeps the world after each warm-up (its warm-up cache, `train.warmup_cache` entries), so
+    `replay` of these episodes continues from it instead of simulating the reset and warm-up again, with
+    bitwise the results of a rollout from scratch; an episode observed again (a later iteration of its
+    rotation window) is not warmed up again either."""
     batch = engine_batch(data, object_ids, episodes, mass, friction)
     obs = engine.observe(batch, num_threads=num_threads)
     pose = pose_observation(obs["palm_pose0"], obs["obj_pose0"])
@@ -296,14 +302,16 @@ def observe(engine: Any, data: TrainingData, object_ids: dict[str, int], episode
     return Observed(list(episodes), batch, pose, settled)
 
 
-def replay(engine: Any, demo: Any, observed: Observed, actions: np.ndarray, num_threads: int | None = None) -> dict[str, Any]:
+def replay(engine: Any, demo: Any, observed: Observed, actions: np.ndarray, num_threads: int | None = None, early_stop: bool = False) -> dict[str, Any]:
     """The second half: warp the demo by `actions` (N, 12) ∈ [−1, 1] at the observed settled positions and
-    replay the plans open loop (engine.rollout); the engine's result (success, held, status, ...)."""
+    replay the plans open loop (engine.rollout, from the worlds `observe` left in the engine's warm-up
+    cache); the engine's result (success, held, status, ...). `early_stop`: the engine's early stop
+    (`train.early_stop`)."""
     actions = np.asarray(actions, dtype=np.float64)
     if actions.shape != (len(observed.episodes), ACTION_DIM):
         raise ValueError(f"actions: expected shape ({len(observed.episodes)}, {ACTION_DIM}), got {actions.shape}")
     plans, lengths = warp_plans(demo, actions, observed.settled, observed.batch["reset_command"])
-    return engine.rollout(dict(observed.batch, plans=plans, lengths=lengths), num_threads=num_threads)
+    return engine.rollout(dict(observed.batch, plans=plans, lengths=lengths), early_stop=early_stop, num_threads=num_threads)
 
 
 class EmbeddingCache:
@@ -489,6 +497,7 @@ def setup_run(cfg: RunConfig, resume: dict | None = None, engine_factory: Callab
     hand_path, _ = paths.resolve_hand(tc.hand or demo_hand)
     profile = tc.profile or getattr(demo, "profile", "") or "physical"
     engine, hand_label = engine_factory(str(hand_path), {"profile": profile})
+    engine.set_warmup_cache(tc.warmup_cache)
     if getattr(demo, "hand", "") and (demo_hand is None or Path(demo_hand).resolve() != Path(hand_path).resolve()):
         log.warning("the demo was verified with %s but training simulates %s", demo.hand, hand_label)
     object_ids = dict(zip(data.objects.names, data.objects.register(engine)))
@@ -532,6 +541,9 @@ class Trainer:
             self._restore(resume)
         if lr_override is not None:
             self.ppo.set_lr(lr_override)
+        per_rank = len(self._episodes(self.iteration))
+        if 0 < tc.warmup_cache < per_rank:
+            log.warning("train.warmup_cache = %d < %d episodes per iteration: part of the warm-ups are simulated twice", tc.warmup_cache, per_rank)
 
     def _restore(self, ckpt: dict) -> None:
         self.policy.load_state_dict(ckpt["policy"])
@@ -564,7 +576,7 @@ class Trainer:
         emb = self.embed(episodes).to(self.device, pose.dtype)
         sample = self.policy.act(pose, emb, generator=self.action_generator)
         t2 = time.perf_counter()
-        result = replay(self.engine, self.demo, observed, sample.action.double().cpu().numpy(), num_threads=tc.num_threads or None)
+        result = replay(self.engine, self.demo, observed, sample.action.double().cpu().numpy(), num_threads=tc.num_threads or None, early_stop=tc.early_stop)
         reward = episode_reward(result, tc.reward)
         t3 = time.perf_counter()
         metrics = self.ppo.update(RolloutBatch.from_sample(pose, emb, sample, torch.as_tensor(reward, dtype=pose.dtype).to(self.device)))

@@ -187,14 +187,39 @@ impl PyEngine {
 
 #[pymethods]
 impl PyEngine {
-    /// `Engine(hand_urdf, config_json="{}")`: the hand URDF and TaskConfig overrides as JSON (see
-    /// `default_task_config()`; e.g. '{"profile": "challenge"}').
+    /// `Engine(hand_urdf, config_json="{}", warmup_cache=512)`: the hand URDF, TaskConfig overrides as JSON
+    /// (see `default_task_config()`; e.g. '{"profile": "challenge"}') and the capacity of the warm-up cache
+    /// in entries (worlds after warm-up that `observe` keeps for the rollouts of the same episodes; 0 = off).
     #[new]
-    #[pyo3(signature = (hand_urdf, config_json = "{}"))]
-    fn new(py: Python<'_>, hand_urdf: &str, config_json: &str) -> PyResult<Self> {
+    #[pyo3(signature = (hand_urdf, config_json = "{}", warmup_cache = rollout::DEFAULT_WARMUP_CACHE))]
+    fn new(py: Python<'_>, hand_urdf: &str, config_json: &str, warmup_cache: usize) -> PyResult<Self> {
         let (path, json) = (hand_urdf.to_string(), config_json.to_string());
         let engine = py.detach(|| guard("Engine()", || rollout::Engine::from_urdf(&path, TaskConfig::from_json(&json)?)))?;
+        engine.set_warmup_cache(warmup_cache);
         Ok(PyEngine { inner: RwLock::new(engine) })
+    }
+
+    /// Sets the warm-up cache's capacity in entries (0 = every episode from scratch), dropping the least
+    /// recently used entries beyond it.
+    fn set_warmup_cache(&self, py: Python<'_>, capacity: usize) {
+        py.detach(|| self.read().set_warmup_cache(capacity))
+    }
+
+    /// Drops every cached warm-up.
+    fn clear_warmup_cache(&self, py: Python<'_>) {
+        py.detach(|| self.read().clear_warmup_cache())
+    }
+
+    /// The warm-up cache: `capacity`, `entries`, and since the engine was made `hits` / `misses` (distinct
+    /// warm-ups of a call found cached / simulated).
+    fn warmup_cache_stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.read().warmup_cache_stats();
+        let d = PyDict::new(py);
+        d.set_item("capacity", s.capacity)?;
+        d.set_item("entries", s.entries)?;
+        d.set_item("hits", s.hits)?;
+        d.set_item("misses", s.misses)?;
+        Ok(d)
     }
 
     /// Registers an object: `pieces` is a list of (V_i, 3) vertex arrays (its convex pieces, normalised
@@ -248,7 +273,8 @@ impl PyEngine {
     }
 
     /// Reset + warm-up only: `palm_pose0` (N, 7), `obj_pose0` (N, 7), `settled_height` (N,), plus
-    /// `status`, `status_reason`, `steps`. `plans` / `lengths` may be omitted and are ignored.
+    /// `status`, `status_reason`, `steps`. `plans` / `lengths` may be omitted and are ignored. The worlds
+    /// after warm-up are cached: a `rollout` of the same episodes continues from them (bitwise identical).
     #[pyo3(signature = (batch, num_threads = None))]
     fn observe<'py>(&self, py: Python<'py>, batch: &Bound<'py, PyDict>, num_threads: Option<usize>) -> PyResult<Bound<'py, PyDict>> {
         let episodes = read_batch(batch, false)?;

@@ -2,7 +2,8 @@
 //! on a simulated LinkerHand O6, thousands of episodes in parallel, deterministically.
 //!
 //! Kernels (pure math, `method.md` §1–3): [`euler`], [`demo`], [`warp`], [`plan`].
-//! Physics (the challenge task, `task-spec.md` §12): [`mesh`], [`hand`], [`object`], [`task`], [`scene`], [`rollout`].
+//! Physics (the challenge task, `task-spec.md` §12): [`mesh`], [`hand`], [`object`], [`task`], [`friction`], [`scene`],
+//! [`rollout`].
 
 pub mod error;
 
@@ -16,6 +17,7 @@ pub mod mesh;
 pub mod hand;
 pub mod object;
 pub mod task;
+pub mod friction;
 pub mod scene;
 pub mod rollout;
 

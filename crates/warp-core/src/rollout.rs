@@ -19,9 +19,22 @@
 //!   far an episode ran, and the final fields describe the state where it stopped.
 //! - **Determinism**: each episode is one single-threaded world built from the same template, so results
 //!   are bitwise identical for any thread count and across runs; rayon runs episodes, not steps.
-//! - **Memory**: each world is dropped at the end of its episode; a batch keeps only its results.
+//! - **Warm-up reuse**: the reset and warm-up do not depend on the plan, only on the episode's object id,
+//!   scale, rotation, reset command, mass and friction (the config and hand are fixed per engine).
+//!   `observe` keeps the world after each warm-up ([`crate::scene::SceneSnapshot`]) in an LRU cache
+//!   ([`Engine::set_warmup_cache`], [`DEFAULT_WARMUP_CACHE`] entries), and `observe` or `rollout` of an
+//!   episode whose warm-up is cached continues from a copy of that world: observe-then-rollout, episodes
+//!   repeated across training iterations and a policy and a baseline rollout of the same observation warm
+//!   up once. Within one call, episodes sharing a warm-up simulate it once. `rollout` alone does not fill
+//!   the cache (a replay of many distinct episodes would only fill it with worlds never asked for again).
+//!   Results are bitwise identical to simulating from scratch, `steps` still counting from the reset
+//!   (`tests/engine_snapshot.rs`); capacity 0 simulates every episode from scratch.
+//! - **Memory**: each world is dropped at the end of its episode; a batch keeps only its results; the
+//!   warm-up cache holds at most its capacity of worlds after warm-up (at most [`WARMUP_ENTRY_BYTES`] each
+//!   with the built-in hand and objects, `tests/engine_cache_memory.rs`; collider shapes are shared).
 
-use std::sync::Arc;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::{Arc, Mutex};
 
 use nalgebra::{Isometry3, Matrix3};
 use rayon::prelude::*;
@@ -31,7 +44,7 @@ use crate::euler::{check_rotation_matrix, quat_to_xyzw};
 use crate::hand::{HandDescription, HandContext, HandModel, NUM_COMMANDS, NUM_JOINTS};
 use crate::object::ObjectSet;
 use crate::parallel;
-use crate::scene::{ObjectParams, Scene, SceneTemplate};
+use crate::scene::{ObjectParams, Scene, SceneSnapshot, SceneTemplate};
 use crate::task::TaskConfig;
 
 /// One episode: which object, how it is scaled, rotated and weighted, where the hand starts, and the
@@ -197,16 +210,139 @@ pub fn stack_traces(results: &[EpisodeResult]) -> TraceBatch {
     b
 }
 
-/// The rollout engine: one hand, one task configuration, the registered objects.
+/// Default capacity of the warm-up cache (entries, module docs): two rotation windows of the GraspM3 training
+/// config (192 episodes per iteration), at most ≈ 100 MB with the built-in objects ([`WARMUP_ENTRY_BYTES`]).
+pub const DEFAULT_WARMUP_CACHE: usize = 512;
+
+/// Upper bound of the heap size of one warm-up cache entry with the built-in hand and a built-in object:
+/// ≈ 85 kB for the hand's world plus ≈ 5 kB per convex piece of the object (87 kB for a box, 125 kB for
+/// the 4-piece bottle, 197 kB for the 22-piece mug; `tests/engine_cache_memory.rs`).
+pub const WARMUP_ENTRY_BYTES: usize = 220_000;
+
+/// What a warm-up depends on (module docs "Warm-up reuse"): the episode fields except the plan, bit for bit.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+struct WarmupKey {
+    object_id: usize,
+    /// scale, rotation (row-major), reset command, mass, friction as `f64::to_bits`.
+    bits: [u64; 24],
+}
+
+impl WarmupKey {
+    fn of(e: &Episode) -> WarmupKey {
+        let mut bits = [0u64; 24];
+        let values = std::iter::once(e.scale)
+            .chain((0..9).map(|k| e.rotation[(k / 3, k % 3)]))
+            .chain(e.reset_command)
+            .chain([e.mass, e.friction]);
+        for (b, v) in bits.iter_mut().zip(values) {
+            *b = v.to_bits();
+        }
+        WarmupKey { object_id: e.object_id, bits }
+    }
+}
+
+/// An episode after its warm-up.
+struct Warmed {
+    /// Its result so far: the observation and `steps`, or the divergence (status, reason).
+    result: EpisodeResult,
+    /// The world after the warm-up; `None` when the warm-up diverged.
+    scene: Option<SceneSnapshot>,
+}
+
+/// Counters of the warm-up cache since the engine was made.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WarmupCacheStats {
+    /// Maximum entries.
+    pub capacity: usize,
+    /// Entries held now.
+    pub entries: usize,
+    /// Distinct warm-ups of a call found in the cache.
+    pub hits: u64,
+    /// Distinct warm-ups of a call not found (simulated).
+    pub misses: u64,
+}
+
+/// The LRU cache of warm-ups (module docs).
+#[derive(Default)]
+struct WarmupCache {
+    capacity: usize,
+    tick: u64,
+    /// Each entry with the tick of its last use.
+    entries: HashMap<WarmupKey, (Arc<Warmed>, u64)>,
+    /// Last-use tick → key, oldest first.
+    order: BTreeMap<u64, WarmupKey>,
+    hits: u64,
+    misses: u64,
+}
+
+impl WarmupCache {
+    fn get(&mut self, key: &WarmupKey) -> Option<Arc<Warmed>> {
+        self.tick += 1;
+        let (warm, used) = self.entries.get_mut(key)?;
+        self.order.remove(used);
+        *used = self.tick;
+        self.order.insert(self.tick, key.clone());
+        self.hits += 1;
+        Some(warm.clone())
+    }
+
+    fn insert(&mut self, key: WarmupKey, warm: Arc<Warmed>) {
+        self.tick += 1;
+        if let Some((_, used)) = self.entries.insert(key.clone(), (warm, self.tick)) {
+            self.order.remove(&used);
+        }
+        self.order.insert(self.tick, key);
+        self.shrink();
+    }
+
+    fn shrink(&mut self) {
+        while self.entries.len() > self.capacity {
+            let (_, oldest) = self.order.pop_first().expect("order lists every entry");
+            self.entries.remove(&oldest);
+        }
+    }
+}
+
+/// The rollout engine: one hand, one task configuration, the registered objects, the warm-up cache.
 pub struct Engine {
     template: SceneTemplate,
     objects: ObjectSet,
+    warmups: Mutex<WarmupCache>,
 }
 
 impl Engine {
-    /// An engine for `hand` under `config`.
+    /// An engine for `hand` under `config`, with a warm-up cache of [`DEFAULT_WARMUP_CACHE`] entries.
     pub fn new(hand: HandModel, config: TaskConfig) -> Result<Engine> {
-        Ok(Engine { template: SceneTemplate::new(Arc::new(hand), &config)?, objects: ObjectSet::new() })
+        Ok(Engine {
+            template: SceneTemplate::new(Arc::new(hand), &config)?,
+            objects: ObjectSet::new(),
+            warmups: Mutex::new(WarmupCache { capacity: DEFAULT_WARMUP_CACHE, ..Default::default() }),
+        })
+    }
+
+    fn cache(&self) -> std::sync::MutexGuard<'_, WarmupCache> {
+        // Nothing panics while holding the lock (map operations only).
+        self.warmups.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Sets the warm-up cache's capacity in entries (module docs; 0 = no reuse: every episode from
+    /// scratch), dropping the least recently used entries beyond it.
+    pub fn set_warmup_cache(&self, capacity: usize) {
+        let mut c = self.cache();
+        c.capacity = capacity;
+        c.shrink();
+    }
+
+    /// Drops every cached warm-up (the counters stay).
+    pub fn clear_warmup_cache(&self) {
+        let mut c = self.cache();
+        c.entries.clear();
+        c.order.clear();
+    }
+
+    pub fn warmup_cache_stats(&self) -> WarmupCacheStats {
+        let c = self.cache();
+        WarmupCacheStats { capacity: c.capacity, entries: c.entries.len(), hits: c.hits, misses: c.misses }
     }
 
     /// An engine for the hand URDF at `path`, built with `config.hand_model`.
@@ -298,10 +434,11 @@ impl Engine {
     }
 
     /// Reset + warm-up only (plans ignored): the observation fields of each result (`palm_pose0`,
-    /// `obj_pose0`, `settled_pos`), its `status` and `steps`.
+    /// `obj_pose0`, `settled_pos`), its `status` and `steps`. Keeps each world after warm-up in the warm-up
+    /// cache, for the rollouts of the same episodes (module docs).
     pub fn observe(&self, episodes: &[Episode], num_threads: Option<usize>) -> Result<Vec<EpisodeResult>> {
         self.validate(episodes, false)?;
-        parallel::install(num_threads, || episodes.par_iter().map(|e| self.run_guarded(e, 0, false, false)).collect())
+        parallel::install(num_threads, || self.run_batch(episodes, true, |_| (0, false, false)))
     }
 
     /// Rolls out every episode (module docs). Errors (bad input) come before any simulation; divergence is
@@ -316,18 +453,103 @@ impl Engine {
         }
         let record = |i: usize| options.record.get(i).copied().unwrap_or(false);
         parallel::install(options.num_threads, || {
-            episodes
-                .par_iter()
-                .enumerate()
-                .map(|(i, e)| self.run_guarded(e, e.plan.len(), record(i), options.early_stop))
-                .collect()
+            self.run_batch(episodes, false, |i| (episodes[i].plan.len(), record(i), options.early_stop))
         })
     }
 
-    /// One episode under `catch_unwind`: a panic inside rapier becomes status `diverged`.
-    fn run_guarded(&self, e: &Episode, plan_len: usize, record: bool, early_stop: bool) -> EpisodeResult {
-        let mut out = EpisodeResult::pending();
-        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.run(e, plan_len, record, early_stop, &mut out)));
+    /// Runs every episode; `how(i)` = (plan frames, record, early stop) of episode i. Without a cache,
+    /// each from scratch; with one, each distinct warm-up once (cached, or simulated and, with `insert`,
+    /// cached), then every episode sharing it from a copy of its world. Only `observe` inserts: it announces
+    /// the rollout of the same episodes, while a rollout without it (a replay) would fill the cache with
+    /// worlds nobody asks for again.
+    fn run_batch(&self, episodes: &[Episode], insert: bool, how: impl Fn(usize) -> (usize, bool, bool) + Sync) -> Vec<EpisodeResult> {
+        if self.cache().capacity == 0 {
+            return episodes
+                .par_iter()
+                .enumerate()
+                .map(|(i, e)| {
+                    let (plan_len, record, early_stop) = how(i);
+                    self.run_guarded(e, plan_len, record, early_stop)
+                })
+                .collect();
+        }
+        let mut group_of: HashMap<WarmupKey, usize> = HashMap::new();
+        let mut groups: Vec<(WarmupKey, Vec<usize>)> = Vec::new();
+        for (i, e) in episodes.iter().enumerate() {
+            let key = WarmupKey::of(e);
+            match group_of.get(&key) {
+                Some(&g) => groups[g].1.push(i),
+                None => {
+                    group_of.insert(key.clone(), groups.len());
+                    groups.push((key, vec![i]));
+                }
+            }
+        }
+        let done: Vec<(usize, EpisodeResult)> = groups
+            .into_par_iter()
+            .flat_map(|(key, members)| {
+                let Some(warm) = self.warmed(key, &episodes[members[0]], insert, insert || members.len() > 1) else {
+                    // A lone episode not to cache: from scratch, sparing the copies.
+                    let (i, (plan_len, record, early_stop)) = (members[0], how(members[0]));
+                    return vec![(i, self.run_guarded(&episodes[i], plan_len, record, early_stop))];
+                };
+                members
+                    .into_par_iter()
+                    .map(|i| {
+                        let (plan_len, record, early_stop) = how(i);
+                        (i, self.continue_guarded(&warm, &episodes[i], plan_len, record, early_stop))
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let mut out: Vec<Option<EpisodeResult>> = vec![None; episodes.len()];
+        for (i, r) in done {
+            out[i] = Some(r);
+        }
+        out.into_iter().map(|r| r.expect("every episode is in one group")).collect()
+    }
+
+    /// The warm-up of `key` (= the key of `e`): cached; else, with `simulate`, simulated (and cached
+    /// with `insert`); else `None`.
+    fn warmed(&self, key: WarmupKey, e: &Episode, insert: bool, simulate: bool) -> Option<Arc<Warmed>> {
+        {
+            let mut c = self.cache();
+            if let Some(w) = c.get(&key) {
+                return Some(w);
+            }
+            c.misses += 1;
+        }
+        if !simulate {
+            return None;
+        }
+        let mut result = EpisodeResult::pending();
+        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.warm_up(e, &mut result).map(|s| s.snapshot())));
+        let scene = match run {
+            Ok(Ok(snapshot)) => Some(snapshot),
+            Ok(Err(reason)) => {
+                result.diverge(reason);
+                None
+            }
+            Err(panic) => {
+                result.diverge(format!("panic inside the physics engine: {}", crate::error::panic_message(panic.as_ref())));
+                None
+            }
+        };
+        let warm = Arc::new(Warmed { result, scene });
+        if insert {
+            self.cache().insert(key, warm.clone());
+        }
+        Some(warm)
+    }
+
+    /// Episode `e` from its warm-up `warm`, as [`Self::run_guarded`] would have run it from scratch.
+    fn continue_guarded(&self, warm: &Warmed, e: &Episode, plan_len: usize, record: bool, early_stop: bool) -> EpisodeResult {
+        let mut out = warm.result.clone();
+        let Some(snapshot) = &warm.scene else { return out };
+        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let mut scene = Scene::restore(&self.template, snapshot);
+            self.play(&mut scene, e, plan_len, record, early_stop, &mut out)
+        }));
         match run {
             Ok(Ok(())) => {}
             Ok(Err(reason)) => out.diverge(reason),
@@ -339,34 +561,62 @@ impl Engine {
         out
     }
 
-    /// The protocol of the module docs, writing into `out` as it goes (so a divergence keeps what was
-    /// measured). `Err` = diverged, with the reason.
-    fn run(&self, e: &Episode, plan_len: usize, record: bool, early_stop: bool, out: &mut EpisodeResult) -> std::result::Result<(), String> {
+    /// One episode from scratch under `catch_unwind`: a panic inside rapier becomes status `diverged`.
+    fn run_guarded(&self, e: &Episode, plan_len: usize, record: bool, early_stop: bool) -> EpisodeResult {
+        let mut out = EpisodeResult::pending();
+        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let mut scene = self.warm_up(e, &mut out)?;
+            self.play(&mut scene, e, plan_len, record, early_stop, &mut out)
+        }));
+        match run {
+            Ok(Ok(())) => {}
+            Ok(Err(reason)) => out.diverge(reason),
+            Err(panic) => {
+                let msg = crate::error::panic_message(panic.as_ref());
+                out.diverge(format!("panic inside the physics engine: {msg}"));
+            }
+        }
+        out
+    }
+
+    /// `n` physics steps, counted in `out.steps`. `Err` = diverged, with the reason.
+    fn step(scene: &mut Scene, n: usize, out: &mut EpisodeResult) -> std::result::Result<(), String> {
+        for _ in 0..n {
+            // A step that diverged was still simulated: it counts.
+            let stepped = scene.step();
+            out.steps += 1;
+            stepped.map_err(|d| format!("{} (physics step {})", d.0, out.steps))?;
+        }
+        Ok(())
+    }
+
+    /// The protocol of the module docs up to control step 0: reset, object placed, warm-up, the observation
+    /// written into `out`. `Err` = diverged, with the reason.
+    fn warm_up(&self, e: &Episode, out: &mut EpisodeResult) -> std::result::Result<Scene<'_>, String> {
         let tpl = &self.template;
         let cfg = tpl.config();
-        let crit = &cfg.criteria;
         let shape = self.objects.get(e.object_id, "object_id").map_err(|err| err.to_string())?;
         let mut scene = Scene::new(tpl, &tpl.joint_targets(&e.reset_command));
-        let step = |scene: &mut Scene, n: usize, out: &mut EpisodeResult| -> std::result::Result<(), String> {
-            for _ in 0..n {
-                // A step that diverged was still simulated: it counts.
-                let stepped = scene.step();
-                out.steps += 1;
-                stepped.map_err(|d| format!("{} (physics step {})", d.0, out.steps))?;
-            }
-            Ok(())
-        };
-
-        step(&mut scene, cfg.timing.steps_before_object, out)?;
+        Self::step(&mut scene, cfg.timing.steps_before_object, out)?;
         scene.place_object(shape, &e.rotation, &ObjectParams { scale: e.scale, mass: e.mass, friction: e.friction });
-        step(&mut scene, cfg.timing.warmup_steps, out)?;
+        Self::step(&mut scene, cfg.timing.warmup_steps, out)?;
 
         // Control step 0: the observation.
         let obj0 = scene.object_pose();
-        let settled = obj0.translation.vector;
         out.palm_pose0 = pose7(&scene.palm_pose());
         out.obj_pose0 = pose7(&obj0);
-        out.settled_pos = settled.into();
+        out.settled_pos = obj0.translation.vector.into();
+        Ok(scene)
+    }
+
+    /// The rest of the protocol from control step 0 (the scene just after [`Self::warm_up`]), writing into
+    /// `out` as it goes (so a divergence keeps what was measured). `Err` = diverged, with the reason.
+    fn play(&self, scene: &mut Scene, e: &Episode, plan_len: usize, record: bool, early_stop: bool, out: &mut EpisodeResult) -> std::result::Result<(), String> {
+        let tpl = &self.template;
+        let cfg = tpl.config();
+        let crit = &cfg.criteria;
+        let obj0 = scene.object_pose();
+        let settled = obj0.translation.vector;
         let mut trace = record.then(Trace::default);
         let record_row = |scene: &Scene, obj: &Isometry3<f64>, trace: &mut Option<Trace>| {
             if let Some(t) = trace {
@@ -377,7 +627,7 @@ impl Engine {
                 t.contact.push([force, depth]);
             }
         };
-        record_row(&scene, &obj0, &mut trace);
+        record_row(scene, &obj0, &mut trace);
         let mut latched = crit.update_latch(false, &obj0.translation.vector.into());
         let mut success_step = if latched { 0 } else { -1 };
         let mut max_lift: f64 = 0.0;
@@ -386,7 +636,7 @@ impl Engine {
 
         for (k, frame) in e.plan.iter().take(plan_len).enumerate() {
             scene.set_targets(&tpl.joint_targets(frame));
-            let stepped = step(&mut scene, cfg.timing.steps_per_control, out);
+            let stepped = Self::step(scene, cfg.timing.steps_per_control, out);
             if let Err(reason) = stepped {
                 out.trace = trace;
                 return Err(reason);
@@ -398,7 +648,7 @@ impl Engine {
             if latched && success_step < 0 {
                 success_step = k as i64 + 1;
             }
-            record_row(&scene, &obj, &mut trace);
+            record_row(scene, &obj, &mut trace);
             if early_stop {
                 let es = &cfg.early_stop;
                 let dropped = max_lift >= es.grasped_lift

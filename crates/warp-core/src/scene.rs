@@ -41,6 +41,7 @@ use rapier3d::parry::query;
 use rapier3d::parry::shape::SharedShape;
 use rapier3d::prelude::*;
 
+use crate::friction::HandObjectFriction;
 use crate::error::{Error, Result};
 use crate::hand::{self, ColliderShape, HandModel, JointCommand, JointKind, NUM_COMMANDS, NUM_JOINTS, NUM_WRIST_COMMANDS};
 use crate::object::ObjectShape;
@@ -217,7 +218,8 @@ impl SceneTemplate {
         params.static_contact_softness = SpringCoefficients::new(c.static_natural_frequency as f32, c.static_damping_ratio as f32);
         params.contact_recycling = c.recycling;
         params.length_unit = 1.0;
-        params.normalized_prediction_distance = c.prediction_distance as f32;
+        let offset_shapes = if config.quirks.contact_offset_per_shape { 2.0 } else { 1.0 };
+        params.normalized_prediction_distance = (offset_shapes * c.prediction_distance) as f32;
         params.normalized_max_corrective_velocity = c.max_corrective_velocity as f32;
         params.max_ccd_substeps = 0;
         params.friction_in_bias_pass = c.friction_in_bias_pass;
@@ -289,6 +291,8 @@ pub struct Scene<'t> {
     /// Generalized-coordinate index of each joint (Isaac order).
     dofs: [usize; NUM_JOINTS],
     object: Option<(RigidBodyHandle, Vec<ColliderHandle>)>,
+    /// The hand–object friction hook ([`crate::friction`]), when `contact.friction_anchors` or `friction_creep` is on.
+    friction: Option<HandObjectFriction>,
 }
 
 impl<'t> Scene<'t> {
@@ -366,7 +370,16 @@ impl<'t> Scene<'t> {
         mb.forward_kinematics(&world.bodies, true);
         let dofs = std::array::from_fn(|j| mb.link(mb_links[template.joints[j].child]).unwrap().assembly_id());
 
-        let mut scene = Scene { template, world, links, hand_colliders, multibody, mb_links, dofs, object: None };
+        let c = &cfg.contact;
+        let dt = cfg.timing.physics_dt;
+        let friction = if c.friction_anchors {
+            Some(HandObjectFriction::anchors(c.anchor_break_distance, c.anchor_slip_ratio, dt))
+        } else if c.friction_creep > 0.0 {
+            Some(HandObjectFriction::creep(c.friction_creep, dt))
+        } else {
+            None
+        };
+        let mut scene = Scene { template, world, links, hand_colliders, multibody, mb_links, dofs, object: None, friction };
         scene.set_joint_positions(q);
         scene.set_targets(q);
         scene
@@ -435,9 +448,11 @@ impl<'t> Scene<'t> {
         let (mass1000, com, inertia1000) = shape.mass.scaled(p.scale, cfg.object.density);
         let inertia = if cfg.quirks.keep_density_inertia { inertia1000 } else { inertia1000 * (p.mass / mass1000) };
         let mprops = MassProperties::with_inertia_matrix(to_vec(&com.coords), p.mass as f32, to_mat3(&inertia));
+        let angular_damping = if cfg.quirks.object_asset_damping { cfg.object.angular_damping } else { 0.0 };
         let body = self.world.insert_body(
             RigidBodyBuilder::dynamic()
                 .pose(to_pose(&pose))
+                .angular_damping(angular_damping as f32)
                 .additional_mass_properties(mprops)
                 .additional_solver_iterations(cfg.solver.object_additional_iterations)
                 .can_sleep(false),
@@ -447,8 +462,10 @@ impl<'t> Scene<'t> {
         for (i, piece) in shape.pieces.iter().enumerate() {
             let friction = if cfg.quirks.friction_first_piece_only && i > 0 { cfg.object.other_pieces_friction } else { p.friction };
             let scaled = piece.shape.clone().scaled(Vector::splat(s)).expect("uniform positive scaling of a convex polyhedron");
+            let hooks = if self.friction.is_some() { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() };
             colliders.push(self.world.insert_collider(
                 ColliderBuilder::new(SharedShape::new(scaled))
+                    .active_hooks(hooks)
                     .density(0.0)
                     .friction(friction as f32)
                     .friction_combine_rule(rule)
@@ -463,7 +480,14 @@ impl<'t> Scene<'t> {
     /// One physics step, then the divergence checks (non-finite state, rapier's quarantine, speeds above
     /// `config.divergence`).
     pub fn step(&mut self) -> std::result::Result<(), Divergence> {
-        self.world.step();
+        match &self.friction {
+            Some(hooks) => {
+                hooks.begin_step();
+                self.world.step_with_events(hooks, &());
+            }
+            None => self.world.step(),
+        }
+        self.cap_object_spin();
         let q = self.world.quarantine();
         if !q.is_empty() {
             return Err(Divergence(format!(
@@ -499,6 +523,23 @@ impl<'t> Scene<'t> {
             }
         }
         Ok(())
+    }
+
+    /// PhysX's per-body angular speed clamp under [`crate::task::Quirks::object_asset_damping`] (rapier has
+    /// none): a faster spin is scaled down to `object.max_angular_velocity`, keeping its axis. A non-finite
+    /// spin is left for the divergence check.
+    fn cap_object_spin(&mut self) {
+        let cfg = &self.template.config;
+        let Some((body, _)) = &self.object else { return };
+        if !cfg.quirks.object_asset_damping {
+            return;
+        }
+        let rb = &mut self.world.bodies[*body];
+        let w = rb.angvel();
+        let (speed, cap) = (w.length(), cfg.object.max_angular_velocity as f32);
+        if speed.is_finite() && speed > cap {
+            rb.set_angvel(w * (cap / speed), true);
+        }
     }
 
     /// The 17 joint positions (Isaac order).
@@ -610,5 +651,79 @@ impl<'t> Scene<'t> {
     /// The object's body and collider handles, once placed.
     pub fn object_handles(&self) -> Option<(RigidBodyHandle, &[ColliderHandle])> {
         self.object.as_ref().map(|(b, c)| (*b, c.as_slice()))
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Snapshots (the rollout's warm-up reuse)
+// ------------------------------------------------------------------------------------------------
+
+/// A scene's whole state without its template: [`Scene::snapshot`] takes it, [`Scene::restore`] resumes
+/// from it. Stepping a restored scene is bitwise identical to stepping the original
+/// (`tests/engine_snapshot.rs`).
+///
+/// Rapier's `PhysicsWorld` is not `Clone`, but every part holding simulation state is (bodies,
+/// colliders, joints, islands, broad and narrow phase with their contact manifolds and warm-start
+/// impulses, CCD); its two pipelines hold only per-step workspace (rapier: "contains only workspace data")
+/// and are made afresh. Collider shapes are `Arc`s, shared with the original, not copied.
+pub struct SceneSnapshot {
+    world: PhysicsWorld,
+    links: Vec<RigidBodyHandle>,
+    hand_colliders: Vec<ColliderHandle>,
+    multibody: MultibodyIndex,
+    mb_links: Vec<usize>,
+    dofs: [usize; NUM_JOINTS],
+    object: Option<(RigidBodyHandle, Vec<ColliderHandle>)>,
+    friction: Option<HandObjectFriction>,
+}
+
+/// A copy of `w` (see [`SceneSnapshot`]).
+fn clone_world(w: &PhysicsWorld) -> PhysicsWorld {
+    PhysicsWorld {
+        gravity: w.gravity,
+        integration_parameters: w.integration_parameters,
+        physics_pipeline: PhysicsPipeline::new(),
+        collision_pipeline: CollisionPipeline::new(),
+        islands: w.islands.clone(),
+        broad_phase: w.broad_phase.clone(),
+        narrow_phase: w.narrow_phase.clone(),
+        bodies: w.bodies.clone(),
+        colliders: w.colliders.clone(),
+        impulse_joints: w.impulse_joints.clone(),
+        multibody_joints: w.multibody_joints.clone(),
+        soft_bodies: w.soft_bodies.clone(),
+        ccd_solver: w.ccd_solver.clone(),
+    }
+}
+
+impl<'t> Scene<'t> {
+    /// The scene's state now (between steps).
+    pub fn snapshot(&self) -> SceneSnapshot {
+        SceneSnapshot {
+            world: clone_world(&self.world),
+            links: self.links.clone(),
+            hand_colliders: self.hand_colliders.clone(),
+            multibody: self.multibody,
+            mb_links: self.mb_links.clone(),
+            dofs: self.dofs,
+            object: self.object.clone(),
+            friction: self.friction.clone(),
+        }
+    }
+
+    /// A scene in the state of `snapshot`, which must come from a scene of `template`.
+    pub fn restore(template: &'t SceneTemplate, snapshot: &SceneSnapshot) -> Scene<'t> {
+        let s = snapshot;
+        Scene {
+            template,
+            world: clone_world(&s.world),
+            links: s.links.clone(),
+            hand_colliders: s.hand_colliders.clone(),
+            multibody: s.multibody,
+            mb_links: s.mb_links.clone(),
+            dofs: s.dofs,
+            object: s.object.clone(),
+            friction: s.friction.clone(),
+        }
     }
 }

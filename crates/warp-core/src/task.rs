@@ -137,6 +137,13 @@ pub struct ObjectConfig {
     /// vertices) are simplified at registration (`mesh::ConvexHull::simplified`, shrink only). Ours:
     /// rapier's support maps scan every vertex (rapier-notes §6, "keep hulls at 32–64 vertices").
     pub hull_budget: usize,
+    /// Angular damping of the object body, 1/s, under [`Quirks::object_asset_damping`]: Isaac Gym's
+    /// `AssetOptions.angular_damping` default, kept by the task (isaac-physx.md §1 "Assets").
+    pub angular_damping: f64,
+    /// Largest object angular speed, rad/s, under [`Quirks::object_asset_damping`]: Isaac Gym's
+    /// `AssetOptions.max_angular_velocity` default (isaac-physx.md §1). PhysX clamps the body's angular
+    /// velocity to it every step; rapier has no such clamp, so the scene applies it after each step.
+    pub max_angular_velocity: f64,
 }
 
 impl Default for ObjectConfig {
@@ -148,6 +155,8 @@ impl Default for ObjectConfig {
             density: 1000.0,
             spawn_clearance: 0.005,
             hull_budget: 64,
+            angular_damping: 0.5,
+            max_angular_velocity: 64.0,
         }
     }
 }
@@ -291,6 +300,21 @@ pub struct ContactConfig {
     /// fidelity-notes.md); with the current solver and push-out cap the median hand–object force while
     /// lifting is 462 N, 60 N without (README fidelity sweep).
     pub friction_in_bias_pass: bool,
+    /// Persistent friction anchors on hand–object contacts ([`crate::anchors`]): a sticking contact keeps
+    /// its two material points and its friction rows pull them back together, as PhysX's friction patches
+    /// do (isaac-physx.md §2 "Persistence"); rapier's own anchors are refreshed every step.
+    pub friction_anchors: bool,
+    /// Tangential drift, m, beyond which an anchored contact re-anchors: PhysX's `correlation_distance`
+    /// default kept by Isaac (isaac-physx.md §1).
+    pub anchor_break_distance: f64,
+    /// A contact whose last friction impulse reached this fraction of its Coulomb limit (μ × its normal
+    /// impulse) is slipping and re-anchors, as a PhysX patch breaks when its friction saturates
+    /// (isaac-physx.md §2 "Limit"). Ours: just below 1, so rounding of a saturated impulse still counts.
+    pub anchor_slip_ratio: f64,
+    /// Regularised friction on hand–object contacts ([`crate::friction`]), m/s of slip per N of friction
+    /// force; 0 = off. MuJoCo's soft friction behaves so (isaac-physx.md §5 (b), lead H1). Exclusive with
+    /// [`Self::friction_anchors`] (an anchor would pull the creep back).
+    pub friction_creep: f64,
 }
 
 /// Rapier's friction model (`FrictionModel`).
@@ -314,6 +338,10 @@ impl Default for ContactConfig {
             max_corrective_velocity: 1.0,
             friction_model: FrictionModelChoice::Simplified,
             friction_in_bias_pass: true,
+            friction_anchors: false,
+            anchor_break_distance: 0.025,
+            anchor_slip_ratio: 0.99,
+            friction_creep: 0.0,
         }
     }
 }
@@ -389,6 +417,14 @@ pub struct Quirks {
     /// Limit the virtual revolute joints to their URDF ±π (the PhysX DOF limits, §3.2). Physical: off
     /// (`method.md` §2: the engine's virtual rotary joints are unlimited; plans keep Euler continuity).
     pub wrist_angle_limits: bool,
+    /// Isaac Gym's default object asset damping: angular damping [`ObjectConfig::angular_damping`] and the
+    /// spin cap [`ObjectConfig::max_angular_velocity`] (isaac-physx.md §1, kept by the task). Physical: off
+    /// (a grasped object in air has neither).
+    pub object_asset_damping: bool,
+    /// PhysX makes contacts within the **sum** of both shapes' `contact_offset` (isaac-physx.md §1: 2 × 2 mm
+    /// per pair); rapier's prediction distance is per pair, so this doubles
+    /// [`ContactConfig::prediction_distance`]. Physical: off.
+    pub contact_offset_per_shape: bool,
 }
 
 impl Quirks {
@@ -400,6 +436,8 @@ impl Quirks {
             keep_density_inertia: isaac,
             drive_effort_limits: true,
             wrist_angle_limits: isaac,
+            object_asset_damping: isaac,
+            contact_offset_per_shape: isaac,
         }
     }
 }
@@ -416,9 +454,10 @@ impl Default for Quirks {
 /// Rule: stop after the control step at which the object **was grasped and has been dropped**: its
 /// maximum lift so far is at least `grasped_lift`, it is now below the held threshold, at rest (speed below
 /// `rest_speed`) and out of touch with the hand, and this has held for `quiet_steps` consecutive control
-/// steps. An open-loop plan does not re-grasp (reach ‖ track ‖ settle, `method.md` §3), so `held` is false
-/// from then on and the success latch can no longer change (it could only clear by the object leaving the
-/// 1.5 m box, which a resting object does not).
+/// steps. An open-loop plan does not re-grasp (reach ‖ track ‖ settle, `method.md` §3), so `held` stays
+/// false and the latch unchanged (it could only clear by the object leaving the 1.5 m box, which a resting
+/// object does not) unless the rest of the plan brings the hand back onto the object: not a proof, which is
+/// why it is off by default (`tests/test_warmup_reuse.py` compares it with full-length episodes).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EarlyStop {
@@ -584,6 +623,8 @@ impl TaskConfig {
         non_negative("config.object.other_pieces_friction", o.other_pieces_friction)?;
         positive("config.object.density", o.density)?;
         non_negative("config.object.spawn_clearance", o.spawn_clearance)?;
+        non_negative("config.object.angular_damping", o.angular_damping)?;
+        positive("config.object.max_angular_velocity", o.max_angular_velocity)?;
         if o.hull_budget < crate::mesh::MIN_HULL_BUDGET {
             return Err(Error::arg(
                 "config.object.hull_budget",
@@ -613,6 +654,12 @@ impl TaskConfig {
         non_negative("config.contact.static_damping_ratio", k.static_damping_ratio)?;
         non_negative("config.contact.prediction_distance", k.prediction_distance)?;
         positive("config.contact.max_corrective_velocity", k.max_corrective_velocity)?;
+        positive("config.contact.anchor_break_distance", k.anchor_break_distance)?;
+        positive("config.contact.anchor_slip_ratio", k.anchor_slip_ratio)?;
+        non_negative("config.contact.friction_creep", k.friction_creep)?;
+        if k.friction_anchors && k.friction_creep > 0.0 {
+            return Err(Error::arg("config.contact.friction_creep", "cannot be combined with contact.friction_anchors (an anchor pulls the creep back)"));
+        }
         at_least_one("config.solver.substeps", self.solver.substeps)?;
         at_least_one("config.solver.pgs_iterations", self.solver.pgs_iterations)?;
         let d = &self.divergence;

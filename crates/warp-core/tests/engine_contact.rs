@@ -17,6 +17,7 @@ mod engine_common;
 
 use rapier3d::prelude::*;
 
+use warp_core::friction::HandObjectFriction;
 use warp_core::scene::SceneTemplate;
 use warp_core::task::TaskConfig;
 
@@ -48,6 +49,11 @@ struct Squeeze {
 }
 
 fn squeeze(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armature: f32, seconds: f32) -> Squeeze {
+    squeeze_with(template, force, pad_mass, pad_armature, seconds, None)
+}
+
+/// [`squeeze`] with the friction-anchor hook of `warp_core::anchors` on the box's contacts when given.
+fn squeeze_with(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armature: f32, seconds: f32, anchors: Option<&HandObjectFriction>) -> Squeeze {
     let params = *template.integration_parameters();
     let mut w = PhysicsWorld::new();
     w.gravity = Vector::new(0.0, 0.0, -9.81);
@@ -55,7 +61,11 @@ fn squeeze(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armature: f3
     let rule = CoefficientCombineRule::Max;
     let (bx, _) = w.insert(
         RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, 1.0)).can_sleep(false),
-        ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF).mass(BOX_MASS).friction(20.0).friction_combine_rule(rule),
+        ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF)
+            .mass(BOX_MASS)
+            .friction(20.0)
+            .friction_combine_rule(rule)
+            .active_hooks(if anchors.is_some() { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() }),
     );
     let mut pads = Vec::new();
     for side in [-1.0f32, 1.0] {
@@ -82,7 +92,13 @@ fn squeeze(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armature: f3
     let mut penetration: f64 = 0.0;
     let mut z_half = f64::NAN;
     for i in 0..steps {
-        w.step();
+        match anchors {
+            Some(h) => {
+                h.begin_step();
+                w.step_with_events(h, &());
+            }
+            None => w.step(),
+        }
         if i + 1 == steps / 2 {
             z_half = w.bodies[bx].translation().z as f64;
         }
@@ -245,4 +261,120 @@ fn friction_sticks_inside_its_cone() {
     assert!(stuck.abs() < 1e-5, "the box crept {:.4} mm in 0.25 s inside the friction cone", stuck * 1e3);
     // 1.1 N net on 20 g: 55 m/s², about 1 m/s after the first 0.25 s
     assert!(slides > 0.1, "the box moved only {:.3} mm beyond the friction limit", slides * 1e3);
+}
+
+/// A 20 g box resting on a heavy dynamic plate (gravity on the box only; the plate floats, so the pair is
+/// dynamic–dynamic like a hand–object contact) is displaced 1 mm sideways relative to the plate after its
+/// contacts formed. Returns the box's sideways offset from its resting place after `steps` more steps,
+/// and the hook's (kept, renewed) counts of the last step.
+fn drift_after_nudge(anchors: Option<&HandObjectFriction>, steps: usize) -> (f64, Option<(usize, usize)>) {
+    let e = engine_common::engine("{}");
+    let mut w = PhysicsWorld::new();
+    w.gravity = Vector::new(0.0, 0.0, -9.81);
+    w.integration_parameters = *e.template().integration_parameters();
+    let hooks = if anchors.is_some() { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() };
+    w.insert(
+        RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false),
+        ColliderBuilder::cuboid(0.1, 0.1, 0.01).mass(50.0).friction(1.0),
+    );
+    let (bx, _) = w.insert(
+        RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, 0.01 + BOX_HALF)).can_sleep(false),
+        ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF).mass(BOX_MASS).friction(1.0).active_hooks(hooks),
+    );
+    let step = |w: &mut PhysicsWorld| match anchors {
+        Some(h) => {
+            h.begin_step();
+            w.step_with_events(h, &());
+        }
+        None => w.step(),
+    };
+    for _ in 0..60 {
+        step(&mut w);
+    }
+    let rest = w.bodies[bx].translation().y as f64;
+    let mut t = w.bodies[bx].translation();
+    t.y += 1e-3;
+    w.bodies[bx].set_translation(t, true);
+    for _ in 0..steps {
+        step(&mut w);
+    }
+    ((w.bodies[bx].translation().y as f64) - rest, anchors.map(HandObjectFriction::last_step_counts))
+}
+
+#[test]
+fn friction_anchors_pull_a_sticking_contact_back_to_its_material_points() {
+    // Without anchors rapier's friction keeps the box where it was put (its points are refreshed every step).
+    let e = engine_common::engine("{}");
+    let (plain, _) = drift_after_nudge(None, 30);
+    assert!((plain - 1e-3).abs() < 1e-4, "no anchors: {plain:.5} m from rest (1 mm nudge kept)");
+    // With anchors the friction rows pull the stored material points together: the nudge is undone.
+    let h = HandObjectFriction::anchors(0.025, 0.99, e.config().timing.physics_dt);
+    let (anchored, counts) = drift_after_nudge(Some(&h), 30);
+    println!("1 mm nudge: {plain:.5} m without anchors, {anchored:.5} m with; hook counts {counts:?}");
+    assert!(anchored.abs() < 2e-4, "anchors: {anchored:.5} m from rest after the 1 mm nudge");
+    let (kept, renewed) = counts.unwrap();
+    assert!(kept >= 4 && renewed == 0, "a resting box keeps its 4 anchors ({kept} kept, {renewed} renewed)");
+    // A nudge beyond the break distance re-anchors: the box stays where it was put.
+    let far = HandObjectFriction::anchors(5e-4, 0.99, e.config().timing.physics_dt);
+    let (broken, _) = drift_after_nudge(Some(&far), 30);
+    assert!((broken - 1e-3).abs() < 1e-4, "break distance 0.5 mm: {broken:.5} m from rest");
+}
+
+#[test]
+fn friction_creep_slides_a_loaded_contact_at_r_times_its_friction_force() {
+    // A 20 g ball (one contact point) on the floating plate, pushed sideways by 0.1 N (half its Coulomb
+    // limit at μ = 1): rapier's friction holds it still; with creep R its contact slides along the push at
+    // R × 0.1 N. (Its rotations are locked so that it slides instead of rolling.)
+    let e = engine_common::engine("{}");
+    let dt = e.config().timing.physics_dt;
+    let run = |hook: Option<&HandObjectFriction>| -> f64 {
+        let mut w = PhysicsWorld::new();
+        w.gravity = Vector::new(0.0, 0.0, -9.81);
+        w.integration_parameters = *e.template().integration_parameters();
+        // Per-point friction impulses, as the hand's multibody contacts have (rapier's simplified model
+        // solves rigid–rigid friction per manifold and reports no per-point impulse).
+        w.integration_parameters.friction_model = FrictionModel::Coulomb;
+        let flags = if hook.is_some() { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() };
+        let (plate, _) = w.insert(
+            RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false),
+            ColliderBuilder::cuboid(0.1, 0.1, 0.01).mass(50.0).friction(1.0),
+        );
+        let (bx, _) = w.insert(
+            RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, 0.01 + BOX_HALF)).lock_rotations().can_sleep(false),
+            ColliderBuilder::ball(BOX_HALF).mass(BOX_MASS).friction(1.0).active_hooks(flags),
+        );
+        // The push also drifts and turns the floating plate: the slide is measured in its frame.
+        let rel = |w: &PhysicsWorld| {
+            let p = w.bodies[plate].position();
+            (p.inverse() * w.bodies[bx].translation()).y as f64
+        };
+        let step = |w: &mut PhysicsWorld| match hook {
+            Some(h) => {
+                h.begin_step();
+                w.step_with_events(h, &());
+            }
+            None => w.step(),
+        };
+        for _ in 0..60 {
+            step(&mut w);
+        }
+        w.bodies[bx].add_force(Vector::new(0.0, 0.1, 0.0), true);
+        for _ in 0..30 {
+            step(&mut w);
+        }
+        let y0 = rel(&w);
+        for _ in 0..120 {
+            step(&mut w);
+        }
+        (rel(&w) - y0) / (120.0 * dt)
+    };
+    // Rapier's friction and the persistent anchors hold the box; creep R slides it at R × force.
+    let plain = run(None);
+    let anchored = run(Some(&HandObjectFriction::anchors(0.025, 0.99, dt)));
+    let r = 0.05;
+    let creep = run(Some(&HandObjectFriction::creep(r, dt)));
+    println!("under 0.1 N: rapier {plain:.2e} m/s, anchors {anchored:.2e} m/s, creep R = {r}: {creep:.4} m/s (R × F = {:.4})", r * 0.1);
+    assert!(plain.abs() < 0.05 * r * 0.1, "rapier's friction alone: {plain:.2e} m/s");
+    assert!(anchored.abs() < 0.05 * r * 0.1, "anchors: {anchored:.2e} m/s");
+    assert!((creep - r * 0.1).abs() < 0.3 * r * 0.1, "creep speed {creep:.4} m/s, expected ≈ {:.4} along the push", r * 0.1);
 }

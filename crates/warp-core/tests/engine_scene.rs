@@ -221,3 +221,51 @@ fn object_hulls_are_the_simulated_pieces_within_the_budget() {
     let err = e.object_hulls(id + 1).unwrap_err().to_string();
     assert!(err.contains("object_id"), "{err}");
 }
+
+/// The object body of a fresh scene (parked hand) after `spin` is given to it and one physics step.
+fn spin_after_one_step(config: &str, spin: f32) -> (f32, f32) {
+    let mut e = engine(config);
+    let id = register_box(&mut e, "box", [0.03, 0.03, 0.02]);
+    let shape = e.objects().get(id, "object_id").unwrap().clone();
+    let tpl = e.template();
+    let mut s = Scene::new(tpl, &tpl.joint_targets(&parked_command()));
+    s.place_object(&shape, &Matrix3::identity(), &ObjectParams { scale: 1.0, mass: 0.02, friction: 20.0 });
+    let (body, _) = s.object_handles().unwrap();
+    let rb = &mut s.world_mut().bodies[body];
+    let damping = rb.angular_damping();
+    rb.set_angvel(rapier3d::math::Vector::new(0.0, 0.0, spin), true);
+    s.step().unwrap();
+    (damping, s.world().bodies[body].angvel().length())
+}
+
+#[test]
+fn the_challenge_object_has_isaacs_asset_damping_and_spin_cap() {
+    // Isaac's AssetOptions defaults (isaac-physx.md §1): angular damping 0.5 1/s, angular speed ≤ 64 rad/s.
+    // (Spins stay below 90 rad/s: rapier itself limits a body's rotation to π/4 per 1/120 s step, 94 rad/s.)
+    let (damping, w) = spin_after_one_step(r#"{"profile": "challenge"}"#, 85.0);
+    assert_eq!(damping, 0.5);
+    assert!((w - 64.0).abs() < 1e-3, "challenge: {w} rad/s after an 85 rad/s spin (cap 64)");
+    // Below the cap one step decays the spin by the damping, 1/(1 + c·dt) (rapier's implicit damping).
+    let (_, w) = spin_after_one_step(r#"{"profile": "challenge"}"#, 10.0);
+    let expect = 10.0 / (1.0 + 0.5 / 120.0);
+    assert!((w - expect).abs() < 2e-3, "challenge: {w} rad/s, expected {expect}");
+    // The physical profile has neither; the quirk turns both off in challenge, the fields set the values.
+    let (damping, w) = spin_after_one_step("{}", 85.0);
+    assert_eq!(damping, 0.0);
+    assert!((w - 85.0).abs() < 0.1, "physical: {w} rad/s");
+    let (_, w) = spin_after_one_step(r#"{"profile": "challenge", "quirks": {"object_asset_damping": false}}"#, 85.0);
+    assert!((w - 85.0).abs() < 0.1, "quirk off: {w} rad/s");
+    let (_, w) = spin_after_one_step(r#"{"profile": "challenge", "object": {"max_angular_velocity": 70}}"#, 85.0);
+    assert!((w - 70.0).abs() < 1e-3, "cap 70: {w} rad/s");
+}
+
+#[test]
+fn the_challenge_makes_contacts_within_both_shapes_offsets() {
+    // PhysX: contacts form within the sum of the two shapes' contact_offset (2 × 2 mm, isaac-physx.md §1).
+    let physical = engine("{}");
+    let challenge = engine(r#"{"profile": "challenge"}"#);
+    let d = |e: &warp_core::rollout::Engine| e.template().integration_parameters().normalized_prediction_distance;
+    assert_eq!(d(&physical), 0.002);
+    assert_eq!(d(&challenge), 0.004);
+    assert_eq!(d(&engine(r#"{"profile": "challenge", "quirks": {"contact_offset_per_shape": false}}"#)), 0.002);
+}

@@ -1,0 +1,186 @@
+//! Hand–object friction beyond rapier's own, built on its `PhysicsHooks::modify_solver_contacts`: the
+//! one per-contact friction input a hook can set is the contact's tangent velocity (rapier's conveyor-belt
+//! term: body 1's surface moves tangentially at that velocity, and friction carries body 2 with it).
+//! Two uses, each a `contact` option:
+//!
+//! - **Persistent anchors** (`friction_anchors`): PhysX's sticking patch friction (isaac-physx.md §2
+//!   "Persistence").
+//! - **Creep** (`friction_creep`, m/s per N): regularised friction, the sticking contact slides at
+//!   R × its friction force, as MuJoCo's soft friction does (isaac-physx.md §5 (b), lead H1: grasps that
+//!   need large friction forces yield). The force is the contact's friction impulse of the last step over
+//!   the step (one step of lag).
+//!
+//! ## Anchors
+//!
+//! Rapier's friction rows carry a position-level bias `(p1 − p2)·t / dt`, but rapier freezes both lever
+//! arms of a solver contact at the midpoint of its two points when the step's contacts are built, so the
+//! bias only sees the drift *within* a step: a sticking contact forgets how far it has drifted since it
+//! formed, and a squeezed object creeps a little every step. PhysX instead keeps a patch's anchors in
+//! both bodies' frames while the patch sticks, so its friction rows pull the two material points back
+//! together, and re-anchors when the patch breaks (its friction impulse reached the limit) or the anchors
+//! drift apart by more than `correlationDistance`.
+//!
+//! [`FrictionAnchors`] does the same per solver contact: the first time a contact (a pair of colliders and
+//! the two shape features it joins) reaches the hook, its two points are stored in their bodies' frames;
+//! at every later step in which it persists and stuck during the last step, the hook gives the contact a
+//! tangent velocity (rapier's conveyor-belt term, the only per-contact friction input a hook can set)
+//! equal to the stored material points' tangential drift divided by the step, so the friction rows
+//! close the drift within one step as far as the friction cone allows. A contact re-anchors when it
+//! slipped (its last tangential impulse reached `slip_ratio` × μ × its normal impulse), when the drift
+//! exceeds `break_distance`, or when it was absent in the previous step. Only pairs of two dynamic bodies
+//! (hand link – object) are touched.
+
+use std::collections::HashMap;
+use std::sync::Mutex;
+
+use rapier3d::math::{Pose, Vector};
+use rapier3d::prelude::*;
+
+/// Identity of one contact across steps: the collider pair and the two shape features it joins.
+type Key = (ColliderHandle, ColliderHandle, u32, u32);
+
+#[derive(Clone, Copy, Debug)]
+struct Anchor {
+    /// The contact's point on body 1 when it was anchored, in body 1's frame.
+    local1: Vector,
+    /// The same on body 2, in body 2's frame.
+    local2: Vector,
+    /// The last step in which the contact reached the hook.
+    seen: u64,
+}
+
+#[derive(Clone, Default)]
+struct State {
+    step: u64,
+    anchors: HashMap<Key, Anchor>,
+    /// Contacts that kept their anchor this step (for tests and diagnostics).
+    kept: usize,
+    /// Contacts anchored afresh this step.
+    renewed: usize,
+}
+
+/// The hook (module docs). One per world: it holds that world's anchors.
+pub struct HandObjectFriction {
+    anchors: bool,
+    creep: f32,
+    inv_dt: f32,
+    break_distance: f32,
+    slip_ratio: f32,
+    state: Mutex<State>,
+}
+
+impl HandObjectFriction {
+    /// Anchors only. `break_distance`: largest tangential drift, m, before a contact re-anchors (PhysX's
+    /// `correlation_distance`); `slip_ratio`: a contact whose last friction impulse reached this fraction of
+    /// its Coulomb limit counts as slipping and re-anchors; `dt`: the world's step, s.
+    pub fn anchors(break_distance: f64, slip_ratio: f64, dt: f64) -> HandObjectFriction {
+        HandObjectFriction { anchors: true, ..HandObjectFriction::new(break_distance, slip_ratio, 0.0, dt) }
+    }
+
+    /// Creep only, `creep` m/s per N of friction force.
+    pub fn creep(creep: f64, dt: f64) -> HandObjectFriction {
+        HandObjectFriction::new(1.0, 1.0, creep, dt)
+    }
+
+    fn new(break_distance: f64, slip_ratio: f64, creep: f64, dt: f64) -> HandObjectFriction {
+        HandObjectFriction {
+            anchors: false,
+            creep: creep as f32,
+            inv_dt: (1.0 / dt) as f32,
+            break_distance: break_distance as f32,
+            slip_ratio: slip_ratio as f32,
+            state: Mutex::new(State::default()),
+        }
+    }
+
+    /// Call once before each `step_with_events`: starts a new step and forgets contacts that were absent
+    /// from the last one.
+    pub fn begin_step(&self) {
+        let mut st = self.state.lock().expect("anchor state is never poisoned: the hook does not panic while holding it");
+        let last = st.step;
+        st.anchors.retain(|_, a| a.seen == last);
+        st.step += 1;
+        st.kept = 0;
+        st.renewed = 0;
+    }
+
+    /// (contacts that kept their anchor, contacts anchored afresh) during the last step.
+    pub fn last_step_counts(&self) -> (usize, usize) {
+        let st = self.state.lock().expect("anchor state");
+        (st.kept, st.renewed)
+    }
+}
+
+/// A copy with the same anchors (for [`crate::scene::SceneSnapshot`]).
+impl Clone for HandObjectFriction {
+    fn clone(&self) -> Self {
+        let state = self.state.lock().expect("anchor state").clone();
+        HandObjectFriction {
+            anchors: self.anchors,
+            creep: self.creep,
+            inv_dt: self.inv_dt,
+            break_distance: self.break_distance,
+            slip_ratio: self.slip_ratio,
+            state: Mutex::new(state),
+        }
+    }
+}
+
+fn inverse_point(pose: &Pose, world: Vector) -> Vector {
+    pose.inverse() * world
+}
+
+impl PhysicsHooks for HandObjectFriction {
+    fn modify_solver_contacts(&self, ctx: &mut ContactModificationContext) {
+        let (Some(b1), Some(b2)) = (ctx.rigid_body1, ctx.rigid_body2) else { return };
+        let (r1, r2) = (&ctx.bodies[b1], &ctx.bodies[b2]);
+        if !r1.is_dynamic() || !r2.is_dynamic() {
+            return;
+        }
+        let (pose1, pose2) = (*r1.position(), *r2.position());
+        let (c1, c2) = (ctx.collider1, ctx.collider2);
+        let Some(m) = ctx.rigid_mut() else { return };
+        if self.creep > 0.0 {
+            for sc in m.solver_contacts.iter_mut() {
+                let Some(pt) = m.manifold.points.get(sc.contact_indices()[0] as usize) else { continue };
+                // Direction: the last substep's friction impulse on body 1 (world); size: the step's total.
+                let dir = pt.data.warmstart_tangent_world.normalize_or_zero();
+                let force = pt.data.tangent_impulse.norm() * self.inv_dt;
+                sc.tangent_velocity = dir * (self.creep * force);
+            }
+        }
+        if !self.anchors {
+            return;
+        }
+        let n = *m.normal;
+        let mu = *m.friction;
+        let mut st = self.state.lock().expect("anchor state");
+        let step = st.step;
+        let (mut kept, mut renewed) = (0, 0);
+        for sc in m.solver_contacts.iter_mut() {
+            let Some(pt) = m.manifold.points.get(sc.contact_indices()[0] as usize) else { continue };
+            let key = (c1, c2, pt.fid1.0, pt.fid2.0);
+            let fresh = Anchor { local1: inverse_point(&pose1, sc.anchor1), local2: inverse_point(&pose2, sc.anchor2), seen: step };
+            let limit = mu * pt.data.impulse;
+            let slipped = pt.data.tangent_impulse.norm() >= self.slip_ratio * limit;
+            let known = st.anchors.contains_key(&key);
+            let a = st.anchors.entry(key).or_insert(fresh);
+            // `begin_step` dropped every anchor not seen in the last step; one seen this step already is a
+            // second solver contact of the same features (kept as is).
+            let continuing = known;
+            let drift = pose1 * a.local1 - pose2 * a.local2;
+            let tangential = drift - n * drift.dot(n);
+            if continuing && !slipped && tangential.length() <= self.break_distance {
+                a.seen = step;
+                // Body 1's surface "moves" so that body 2's material point is carried back onto body 1's.
+                sc.tangent_velocity = tangential * self.inv_dt;
+                kept += 1;
+            } else {
+                *a = fresh;
+                renewed += 1;
+            }
+        }
+        st.kept += kept;
+        st.renewed += renewed;
+    }
+}
