@@ -48,3 +48,14 @@ def need_data(rel: str, what: str) -> Path:
         skip_without_data(f"needs {what} ({where}): set DEXWARP_DATA to the reference-data folder "
                           "(default ../shared/data beside the checkout)")
     return path
+
+
+def absolute_paths(record, roots: tuple[str, ...]) -> list[str]:
+    """Every string of a nested record that names a file by an absolute path of this machine."""
+    if isinstance(record, dict):
+        return [s for k, v in record.items() for s in absolute_paths(k, roots) + absolute_paths(v, roots)]
+    if isinstance(record, (list, tuple)):
+        return [s for v in record for s in absolute_paths(v, roots)]
+    if isinstance(record, str):
+        return [record] if record.startswith("/") or "(/" in record or any(r in record for r in roots) else []
+    return []

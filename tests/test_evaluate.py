@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from _support import write_test_demo
+from _support import absolute_paths, write_test_demo
 
 from dexwarp_rs.config import EncoderConfig, EvalConfig, PolicyConfig, PretrainConfig, RunConfig
 from dexwarp_rs.encoder import load_encoder, pretrain, save_encoder
@@ -173,17 +173,6 @@ def test_success_chart_rejects_a_report_without_objects():
         success_chart({"per_object": {"a": {"split": "train", "no_warp_baseline": {}}}})
 
 
-def _absolute_paths(record, roots: tuple[str, ...]) -> list[str]:
-    """Every string of a nested record that names a file by an absolute path of this machine."""
-    if isinstance(record, dict):
-        return [s for k, v in record.items() for s in _absolute_paths(k, roots) + _absolute_paths(v, roots)]
-    if isinstance(record, (list, tuple)):
-        return [s for v in record for s in _absolute_paths(v, roots)]
-    if isinstance(record, str):
-        return [record] if record.startswith("/") or "(/" in record or any(r in record for r in roots) else []
-    return []
-
-
 def _eval(path, out: Path, *extra: str) -> dict:
     from dexwarp_rs import evaluate as evaluate_mod
 
@@ -204,7 +193,7 @@ def test_report_is_portable(checkpoint, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     # --hand: the checkpoint's own hand may be the official one, which this data folder lacks
     report = _eval(Path("data") / "run" / CHECKPOINT_FILE, data / "run" / "eval", "--hand", str(paths.builtin_hand_urdf()))
-    assert _absolute_paths(report, (str(tmp_path), str(paths.repo_root()), str(Path.home()))) == []
+    assert absolute_paths(report, (str(tmp_path), str(paths.repo_root()), str(Path.home()))) == []
     assert report["checkpoint"] == f"$DEXWARP_DATA/run/{CHECKPOINT_FILE}"
     assert report["data"] == {"meshdata": "assets/objects/meshdata", "trajectories": "assets/objects/episodes"}
     assert report["hand"] == "built-in hand (assets/hand/o6_builtin.urdf)"

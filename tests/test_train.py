@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from _support import write_test_demo
+from _support import absolute_paths, write_test_demo
 
 from dexwarp_rs.config import EncoderConfig, PolicyConfig, PPOConfig, PretrainConfig, RunConfig
 from dexwarp_rs.encoder import pretrain, save_encoder
@@ -232,17 +232,6 @@ def test_resume_finds_a_moved_encoder(full_run, tmp_path):
         Trainer(cfg, resume=ckpt, progress=False)
 
 
-def _absolute_paths(record, roots: tuple[str, ...]) -> list[str]:
-    """Every string of a nested record that names a file by an absolute path of this machine."""
-    if isinstance(record, dict):
-        return [s for k, v in record.items() for s in _absolute_paths(k, roots) + _absolute_paths(v, roots)]
-    if isinstance(record, (list, tuple)):
-        return [s for v in record for s in _absolute_paths(v, roots)]
-    if isinstance(record, str):
-        return [record] if record.startswith("/") or "(/" in record or any(r in record for r in roots) else []
-    return []
-
-
 def test_checkpoint_is_portable_and_resumes_on_another_machine(encoder_path, tmp_path, monkeypatch):
     """A fresh checkpoint holds references, no absolute path; on "another machine" (the data folder copied
     elsewhere, the original gone) they resolve there, and a resumed run records them again. An old
@@ -257,7 +246,7 @@ def test_checkpoint_is_portable_and_resumes_on_another_machine(encoder_path, tmp
     trainer = Trainer(cfg, progress=False)
     trainer.run()
     ckpt = load_checkpoint(Path("run") / CHECKPOINT_FILE)
-    assert _absolute_paths(ckpt, roots) == []
+    assert absolute_paths(ckpt, roots) == []
     assert ckpt["encoder"]["path"] == "$DEXWARP_DATA/encoder/pointnet_encoder.pt"
     assert ckpt["demo"]["path"] == "$DEXWARP_DATA/demo.json"
     assert ckpt["data"] == {"meshdata": "assets/objects/meshdata", "trajectories": "assets/objects/episodes"}
@@ -275,7 +264,7 @@ def test_checkpoint_is_portable_and_resumes_on_another_machine(encoder_path, tmp
     assert Path(resumed.encoder.source) == machine_b / "data" / "encoder" / "pointnet_encoder.pt"
     resumed.run()
     again = load_checkpoint(Path("run") / CHECKPOINT_FILE)
-    assert again["iteration"] == 2 and _absolute_paths(again, roots) == []
+    assert again["iteration"] == 2 and absolute_paths(again, roots) == []
     refs = lambda c: (c["encoder"]["path"], c["demo"]["path"], c["data"], c["hand_path"], c["hand"])  # noqa: E731
     assert refs(again) == refs(ckpt)  # resolved on machine B, recorded as the same references
 
@@ -289,7 +278,7 @@ def test_checkpoint_is_portable_and_resumes_on_another_machine(encoder_path, tmp
     assert Path(legacy.demo_path) == machine_b / "data" / "demo.json" and legacy.iteration == 1
     resaved = legacy.checkpoint()
     assert resaved["encoder"]["path"] == ckpt["encoder"]["path"] and resaved["demo"]["path"] == ckpt["demo"]["path"]
-    assert _absolute_paths(resaved, roots) == []
+    assert absolute_paths(resaved, roots) == []
 
 
 def test_demo_record_falls_back_to_its_copy_and_names_missing_fields(full_run):

@@ -546,36 +546,20 @@ impl Engine {
     fn continue_guarded(&self, warm: &Warmed, e: &Episode, plan_len: usize, record: bool, early_stop: bool) -> EpisodeResult {
         let mut out = warm.result.clone();
         let Some(snapshot) = &warm.scene else { return out };
-        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        guarded(&mut out, |out| {
             let mut scene = Scene::restore(&self.template, snapshot);
-            self.play(&mut scene, e, plan_len, record, early_stop, &mut out)
-        }));
-        match run {
-            Ok(Ok(())) => {}
-            Ok(Err(reason)) => out.diverge(reason),
-            Err(panic) => {
-                let msg = crate::error::panic_message(panic.as_ref());
-                out.diverge(format!("panic inside the physics engine: {msg}"));
-            }
-        }
+            self.play(&mut scene, e, plan_len, record, early_stop, out)
+        });
         out
     }
 
     /// One episode from scratch under `catch_unwind`: a panic inside rapier becomes status `diverged`.
     fn run_guarded(&self, e: &Episode, plan_len: usize, record: bool, early_stop: bool) -> EpisodeResult {
         let mut out = EpisodeResult::pending();
-        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let mut scene = self.warm_up(e, &mut out)?;
-            self.play(&mut scene, e, plan_len, record, early_stop, &mut out)
-        }));
-        match run {
-            Ok(Ok(())) => {}
-            Ok(Err(reason)) => out.diverge(reason),
-            Err(panic) => {
-                let msg = crate::error::panic_message(panic.as_ref());
-                out.diverge(format!("panic inside the physics engine: {msg}"));
-            }
-        }
+        guarded(&mut out, |out| {
+            let mut scene = self.warm_up(e, out)?;
+            self.play(&mut scene, e, plan_len, record, early_stop, out)
+        });
         out
     }
 
@@ -672,5 +656,19 @@ impl Engine {
         out.held = crit.held(final_lift, scene.object_touches_hand());
         out.trace = trace;
         Ok(())
+    }
+}
+
+/// Runs `f` under `catch_unwind`: an `Err` (a divergence) or a panic inside rapier marks `out` diverged with
+/// its reason; what `f` measured before is kept.
+fn guarded(out: &mut EpisodeResult, f: impl FnOnce(&mut EpisodeResult) -> std::result::Result<(), String>) {
+    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(&mut *out)));
+    match run {
+        Ok(Ok(())) => {}
+        Ok(Err(reason)) => out.diverge(reason),
+        Err(panic) => {
+            let msg = crate::error::panic_message(panic.as_ref());
+            out.diverge(format!("panic inside the physics engine: {msg}"));
+        }
     }
 }

@@ -38,30 +38,6 @@ fn push_batch(e: &mut Engine) -> Vec<Episode> {
         .collect()
 }
 
-/// Every number of a result as bits, so equality is bitwise (NaN included).
-fn bits(r: &EpisodeResult) -> Vec<u64> {
-    let mut v: Vec<u64> = vec![r.success as u64, r.held as u64, r.success_step as u64, r.steps, r.status as u64];
-    let floats = [r.max_lift, r.final_lift]
-        .into_iter()
-        .chain(r.settled_pos)
-        .chain(r.final_obj_pos)
-        .chain(r.final_obj_quat)
-        .chain(r.palm_pose0)
-        .chain(r.obj_pose0);
-    v.extend(floats.map(f64::to_bits));
-    if let Some(t) = &r.trace {
-        for row in t.palm_pose.iter().chain(&t.obj_pose) {
-            v.extend(row.iter().map(|x| x.to_bits()));
-        }
-        for row in &t.joint_pos {
-            v.extend(row.iter().map(|x| x.to_bits()));
-        }
-        for row in &t.contact {
-            v.extend(row.iter().map(|x| x.to_bits()));
-        }
-    }
-    v
-}
 
 #[test]
 fn results_are_bitwise_identical_for_any_thread_count_and_across_runs() {

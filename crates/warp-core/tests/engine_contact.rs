@@ -52,6 +52,17 @@ fn squeeze(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armature: f3
     squeeze_with(template, force, pad_mass, pad_armature, seconds, None)
 }
 
+/// One step of `w`, through the friction hook when given (as `Scene::step` does).
+fn step_world(w: &mut PhysicsWorld, hook: Option<&HandObjectFriction>) {
+    match hook {
+        Some(h) => {
+            h.begin_step();
+            w.step_with_events(h, &());
+        }
+        None => w.step(),
+    }
+}
+
 /// [`squeeze`] with the friction-anchor hook of `warp_core::anchors` on the box's contacts when given.
 fn squeeze_with(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armature: f32, seconds: f32, anchors: Option<&HandObjectFriction>) -> Squeeze {
     let params = *template.integration_parameters();
@@ -92,13 +103,7 @@ fn squeeze_with(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armatur
     let mut penetration: f64 = 0.0;
     let mut z_half = f64::NAN;
     for i in 0..steps {
-        match anchors {
-            Some(h) => {
-                h.begin_step();
-                w.step_with_events(h, &());
-            }
-            None => w.step(),
-        }
+        step_world(&mut w, anchors);
         if i + 1 == steps / 2 {
             z_half = w.bodies[bx].translation().z as f64;
         }
@@ -263,31 +268,36 @@ fn friction_sticks_inside_its_cone() {
     assert!(slides > 0.1, "the box moved only {:.3} mm beyond the friction limit", slides * 1e3);
 }
 
+/// A world with gravity and `params`: a 50 kg plate floating without gravity (so that a body on it makes a
+/// dynamic–dynamic pair, like a hand–object contact) and a 20 g body of `shape` (friction 1) resting on it,
+/// its rotations locked if asked, its contacts through the friction hook if `hooked`. Returns (world,
+/// plate, body).
+fn on_floating_plate(params: IntegrationParameters, shape: ColliderBuilder, lock_rotations: bool, hooked: bool) -> (PhysicsWorld, RigidBodyHandle, RigidBodyHandle) {
+    let mut w = PhysicsWorld::new();
+    w.gravity = Vector::new(0.0, 0.0, -9.81);
+    w.integration_parameters = params;
+    let hooks = if hooked { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() };
+    let (plate, _) = w.insert(
+        RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false),
+        ColliderBuilder::cuboid(0.1, 0.1, 0.01).mass(50.0).friction(1.0),
+    );
+    let mut body = RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, 0.01 + BOX_HALF)).can_sleep(false);
+    if lock_rotations {
+        body = body.lock_rotations();
+    }
+    let (bx, _) = w.insert(body, shape.mass(BOX_MASS).friction(1.0).active_hooks(hooks));
+    (w, plate, bx)
+}
+
 /// A 20 g box resting on a heavy dynamic plate (gravity on the box only; the plate floats, so the pair is
 /// dynamic–dynamic like a hand–object contact) is displaced 1 mm sideways relative to the plate after its
 /// contacts formed. Returns the box's sideways offset from its resting place after `steps` more steps,
 /// and the hook's (kept, renewed) counts of the last step.
 fn drift_after_nudge(anchors: Option<&HandObjectFriction>, steps: usize) -> (f64, Option<(usize, usize)>) {
     let e = engine_common::engine("{}");
-    let mut w = PhysicsWorld::new();
-    w.gravity = Vector::new(0.0, 0.0, -9.81);
-    w.integration_parameters = *e.template().integration_parameters();
-    let hooks = if anchors.is_some() { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() };
-    w.insert(
-        RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false),
-        ColliderBuilder::cuboid(0.1, 0.1, 0.01).mass(50.0).friction(1.0),
-    );
-    let (bx, _) = w.insert(
-        RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, 0.01 + BOX_HALF)).can_sleep(false),
-        ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF).mass(BOX_MASS).friction(1.0).active_hooks(hooks),
-    );
-    let step = |w: &mut PhysicsWorld| match anchors {
-        Some(h) => {
-            h.begin_step();
-            w.step_with_events(h, &());
-        }
-        None => w.step(),
-    };
+    let box_shape = ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF);
+    let (mut w, _, bx) = on_floating_plate(*e.template().integration_parameters(), box_shape, false, anchors.is_some());
+    let step = |w: &mut PhysicsWorld| step_world(w, anchors);
     for _ in 0..60 {
         step(&mut w);
     }
@@ -328,33 +338,17 @@ fn friction_creep_slides_a_loaded_contact_at_r_times_its_friction_force() {
     let e = engine_common::engine("{}");
     let dt = e.config().timing.physics_dt;
     let run = |hook: Option<&HandObjectFriction>| -> f64 {
-        let mut w = PhysicsWorld::new();
-        w.gravity = Vector::new(0.0, 0.0, -9.81);
-        w.integration_parameters = *e.template().integration_parameters();
+        let mut params = *e.template().integration_parameters();
         // Per-point friction impulses, as the hand's multibody contacts have (rapier's simplified model
         // solves rigid–rigid friction per manifold and reports no per-point impulse).
-        w.integration_parameters.friction_model = FrictionModel::Coulomb;
-        let flags = if hook.is_some() { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() };
-        let (plate, _) = w.insert(
-            RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false),
-            ColliderBuilder::cuboid(0.1, 0.1, 0.01).mass(50.0).friction(1.0),
-        );
-        let (bx, _) = w.insert(
-            RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, 0.01 + BOX_HALF)).lock_rotations().can_sleep(false),
-            ColliderBuilder::ball(BOX_HALF).mass(BOX_MASS).friction(1.0).active_hooks(flags),
-        );
+        params.friction_model = FrictionModel::Coulomb;
+        let (mut w, plate, bx) = on_floating_plate(params, ColliderBuilder::ball(BOX_HALF), true, hook.is_some());
         // The push also drifts and turns the floating plate: the slide is measured in its frame.
         let rel = |w: &PhysicsWorld| {
             let p = w.bodies[plate].position();
             (p.inverse() * w.bodies[bx].translation()).y as f64
         };
-        let step = |w: &mut PhysicsWorld| match hook {
-            Some(h) => {
-                h.begin_step();
-                w.step_with_events(h, &());
-            }
-            None => w.step(),
-        };
+        let step = |w: &mut PhysicsWorld| step_world(w, hook);
         for _ in 0..60 {
             step(&mut w);
         }

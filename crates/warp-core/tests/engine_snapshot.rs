@@ -7,33 +7,6 @@ mod engine_common;
 use engine_common::*;
 use warp_core::rollout::{Episode, EpisodeResult, RolloutOptions};
 
-/// Every field of a result, trace included, as bits (NaN included): equality is bitwise.
-fn bits(r: &EpisodeResult) -> Vec<u64> {
-    let mut v: Vec<u64> = vec![r.success as u64, r.held as u64, r.success_step as u64, r.steps, r.status as u64];
-    let floats = [r.max_lift, r.final_lift]
-        .into_iter()
-        .chain(r.settled_pos)
-        .chain(r.final_obj_pos)
-        .chain(r.final_obj_quat)
-        .chain(r.palm_pose0)
-        .chain(r.obj_pose0);
-    v.extend(floats.map(f64::to_bits));
-    v.extend(r.status_reason.bytes().map(u64::from));
-    v.push(r.trace.is_some() as u64);
-    if let Some(t) = &r.trace {
-        v.push(t.palm_pose.len() as u64);
-        for row in t.palm_pose.iter().chain(&t.obj_pose) {
-            v.extend(row.iter().map(|x| x.to_bits()));
-        }
-        for row in &t.joint_pos {
-            v.extend(row.iter().map(|x| x.to_bits()));
-        }
-        for row in &t.contact {
-            v.extend(row.iter().map(|x| x.to_bits()));
-        }
-    }
-    v
-}
 
 fn all_bits(r: &[EpisodeResult]) -> Vec<Vec<u64>> {
     r.iter().map(bits).collect()
