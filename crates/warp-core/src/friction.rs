@@ -15,16 +15,15 @@
 //! Rapier's friction rows carry a position-level bias `(p1 − p2)·t / dt`, but rapier freezes both lever
 //! arms of a solver contact at the midpoint of its two points when the step's contacts are built, so the
 //! bias only sees the drift *within* a step: a sticking contact forgets how far it has drifted since it
-//! formed, and a squeezed object creeps a little every step. PhysX instead keeps a patch's anchors in
+//! formed, and what a step's sweeps leave unbalanced accumulates as creep. PhysX instead keeps a patch's anchors in
 //! both bodies' frames while the patch sticks, so its friction rows pull the two material points back
 //! together, and re-anchors when the patch breaks (its friction impulse reached the limit) or the anchors
 //! drift apart by more than `correlationDistance`.
 //!
-//! [`FrictionAnchors`] does the same per solver contact: the first time a contact (a pair of colliders and
+//! [`HandObjectFriction::anchors`] does the same per solver contact: the first time a contact (a pair of colliders and
 //! the two shape features it joins) reaches the hook, its two points are stored in their bodies' frames;
 //! at every later step in which it persists and stuck during the last step, the hook gives the contact a
-//! tangent velocity (rapier's conveyor-belt term, the only per-contact friction input a hook can set)
-//! equal to the stored material points' tangential drift divided by the step, so the friction rows
+//! tangent velocity equal to the stored material points' tangential drift divided by the step, so the friction rows
 //! close the drift within one step as far as the friction cone allows. A contact re-anchors when it
 //! slipped (its last tangential impulse reached `slip_ratio` × μ × its normal impulse), when the drift
 //! exceeds `break_distance`, or when it was absent in the previous step. Only pairs of two dynamic bodies
