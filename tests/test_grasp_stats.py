@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import mannwhitneyu, spearmanr
 
 from _support import skip_without_data
+from dexwarp_rs import _native
 from dexwarp_rs import grasp_stats as gs
 from dexwarp_rs import paths
 
@@ -215,6 +216,15 @@ def test_euler_matrix_is_intrinsic_xyz(angles):
     assert np.allclose(gs.euler_xyz_to_matrix(np.asarray(angles)), expected, atol=1e-12)
     q = Rotation.from_euler("XYZ", angles).as_quat()
     assert np.allclose(gs.quat_xyzw_to_matrix(q), expected, atol=1e-12)
+    # the same kernel as the native one, which differs only in rejecting NaN
+    assert np.allclose(gs.euler_xyz_to_matrix(np.asarray([angles])), _native.euler_xyz_to_matrix(np.asarray([angles])),
+                       atol=1e-12)
+
+
+def test_euler_matrix_passes_the_nan_rows_of_unreached_frames_through():
+    a = np.array([[0.1, 0.2, 0.3], [np.nan, np.nan, np.nan]])
+    r = gs.euler_xyz_to_matrix(a)
+    assert np.all(np.isfinite(r[0])) and np.all(np.isnan(r[1]))
 
 
 # --- bad input -------------------------------------------------------------------------------------------------------

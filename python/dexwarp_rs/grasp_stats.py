@@ -59,7 +59,9 @@ STATE_ARRAYS = {"dof_pos": NUM_DOFS, "target": NUM_TARGETS, "obj_pos": 3, "obj_q
 
 # --- rotations ---------------------------------------------------------------------------------------------------
 def euler_xyz_to_matrix(angles: np.ndarray) -> np.ndarray:
-    """R = Rx(a)·Ry(b)·Rz(c) for angles (..., 3) → (..., 3, 3) (the project's convention, numpy only)."""
+    """R = Rx(a)·Ry(b)·Rz(c) for angles (..., 3) → (..., 3, 3), equal to ``_native.euler_xyz_to_matrix`` but
+    NaN-tolerant: state files pad the frames a diverged episode never reached with NaN, which the native kernel
+    rejects as bad input (``tests/test_grasp_stats.py`` checks the two agree on finite angles)."""
     a = np.asarray(angles, dtype=np.float64)
     ca, sa = np.cos(a[..., 0]), np.sin(a[..., 0])
     cb, sb = np.cos(a[..., 1]), np.sin(a[..., 1])
