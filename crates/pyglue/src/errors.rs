@@ -1,7 +1,7 @@
 //! `warp_core::Error` → Python exceptions, and a guard so a Rust panic never crosses into Python.
 
-use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::PyErr;
+use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use warp_core::Error;
 
 pub fn to_py(e: Error) -> PyErr {

@@ -35,14 +35,20 @@ impl Input {
             None => shape.len() < trailing.len(),
         } || !shape.ends_with(trailing);
         if bad_shape {
-            return Err(arg(name, format!("expected shape {}, got {}", pattern(trailing, ndim), tuple(&shape))));
+            return Err(arg(
+                name,
+                format!("expected shape {}, got {}", pattern(trailing, ndim), tuple(&shape)),
+            ));
         }
         let data: Vec<f64> = match view.as_slice() {
             Some(s) => s.to_vec(),
             None => view.iter().copied().collect(),
         };
         if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-            return Err(arg(name, format!("element {} is {} (must be finite)", tuple(&unravel(i, &shape)), data[i])));
+            return Err(arg(
+                name,
+                format!("element {} is {} (must be finite)", tuple(&unravel(i, &shape)), data[i]),
+            ));
         }
         Ok(Input { shape, data })
     }
@@ -53,7 +59,10 @@ impl Input {
     }
 
     fn rows<const N: usize>(&self) -> Vec<[f64; N]> {
-        self.data.chunks_exact(N).map(|c| c.try_into().expect("chunks of N")).collect()
+        self.data
+            .chunks_exact(N)
+            .map(|c| c.try_into().expect("chunks of N"))
+            .collect()
     }
 }
 
@@ -69,7 +78,11 @@ fn pattern(trailing: &[usize], ndim: Option<usize>) -> String {
         None => dims.push("...".into()),
     }
     dims.extend(trailing.iter().map(usize::to_string));
-    if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) }
+    if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    }
 }
 
 fn tuple(dims: &[usize]) -> String {
@@ -156,11 +169,17 @@ fn nearest_euler_xyz<'py>(
     let a = Input::read("angles", &angles, &[3], None)?;
     let p = Input::read("previous", &previous, &[3], None)?;
     if p.shape != a.shape {
-        return Err(arg("previous", format!("shape {} differs from angles' {}", tuple(&p.shape), tuple(&a.shape))));
+        return Err(arg(
+            "previous",
+            format!("shape {} differs from angles' {}", tuple(&p.shape), tuple(&a.shape)),
+        ));
     }
     let (ra, rp) = (a.rows::<3>(), p.rows::<3>());
     let data = py.detach(|| {
-        ra.iter().zip(&rp).flat_map(|(&e, &q)| euler::nearest_equivalent_euler_xyz(e, q)).collect::<Vec<f64>>()
+        ra.iter()
+            .zip(&rp)
+            .flat_map(|(&e, &q)| euler::nearest_equivalent_euler_xyz(e, q))
+            .collect::<Vec<f64>>()
     });
     output(py, a.shape.clone(), data)
 }
@@ -170,8 +189,11 @@ fn nearest_euler_xyz<'py>(
 fn euler_xyz_to_quat<'py>(py: Python<'py>, angles: ArrayIn<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let a = Input::read("angles", &angles, &[3], None)?;
     let rows = a.rows::<3>();
-    let data = py
-        .detach(|| rows.iter().flat_map(|&e| euler::quat_to_xyzw(&euler::euler_xyz_to_quat(e))).collect::<Vec<f64>>());
+    let data = py.detach(|| {
+        rows.iter()
+            .flat_map(|&e| euler::quat_to_xyzw(&euler::euler_xyz_to_quat(e)))
+            .collect::<Vec<f64>>()
+    });
     output(py, with_trailing(a.batch_shape(1), &[4]), data)
 }
 
@@ -186,7 +208,10 @@ fn quat_to_euler_xyz<'py>(py: Python<'py>, quat: ArrayIn<'py>) -> PyResult<Bound
             let mut out = Vec::with_capacity(rows.len() * 3);
             for (i, &xyzw) in rows.iter().enumerate() {
                 let unit = euler::quat_from_xyzw("quat", xyzw).map_err(|e| {
-                    Error::arg("quat", format!("quaternion {}: {}", tuple(&unravel(i, &batch)), message(e)))
+                    Error::arg(
+                        "quat",
+                        format!("quaternion {}: {}", tuple(&unravel(i, &batch)), message(e)),
+                    )
                 })?;
                 out.extend(euler::quat_to_euler_xyz(&unit));
             }
@@ -208,10 +233,18 @@ fn demo_from(
     let offset = Input::read("wrist_offset", wrist_offset, &[3], Some(1))?;
     let t = actions.shape[0];
     let lift_onset = usize::try_from(lift_onset).map_err(|_| {
-        arg("lift_onset", format!("must be in 2..={t} (1-based frame of the demo's {t} actions), got {lift_onset}"))
+        arg(
+            "lift_onset",
+            format!("must be in 2..={t} (1-based frame of the demo's {t} actions), got {lift_onset}"),
+        )
     })?;
-    Demo::new(actions.rows::<COMMAND_DIM>(), object.rows::<3>()[0].into(), lift_onset, offset.rows::<3>()[0].into())
-        .map_err(to_py)
+    Demo::new(
+        actions.rows::<COMMAND_DIM>(),
+        object.rows::<3>()[0].into(),
+        lift_onset,
+        offset.rows::<3>()[0].into(),
+    )
+    .map_err(to_py)
 }
 
 /// The warped plan `[L, 12]` of one action (reach ‖ track ‖ settle, `method.md` §2–3).
@@ -277,13 +310,24 @@ fn warp_plans<'py>(
     }
     let num_threads = num_threads
         .map(|k| {
-            usize::try_from(k)
-                .map_err(|_| arg("num_threads", format!("must be at least 1 (or None for all cores), got {k}")))
+            usize::try_from(k).map_err(|_| {
+                arg(
+                    "num_threads",
+                    format!("must be at least 1 (or None for all cores), got {k}"),
+                )
+            })
         })
         .transpose()?;
-    let (actions, object_pos, reset) =
-        (actions.rows::<COMMAND_DIM>(), object_pos.rows::<3>(), reset.rows::<COMMAND_DIM>());
-    let batch = py.detach(|| guard("warp_plans", || plan::plans(&demo, &actions, &object_pos, &reset, num_threads)))?;
+    let (actions, object_pos, reset) = (
+        actions.rows::<COMMAND_DIM>(),
+        object_pos.rows::<3>(),
+        reset.rows::<COMMAND_DIM>(),
+    );
+    let batch = py.detach(|| {
+        guard("warp_plans", || {
+            plan::plans(&demo, &actions, &object_pos, &reset, num_threads)
+        })
+    })?;
     let lengths: Vec<i64> = batch.lengths.iter().map(|&l| l as i64).collect();
     let plans = output(py, vec![n, batch.max_len, COMMAND_DIM], batch.plans)?;
     Ok((plans, lengths.into_pyarray(py)))

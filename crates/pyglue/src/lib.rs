@@ -3,9 +3,9 @@
 
 use pyo3::prelude::*;
 
+mod engine;
 mod errors;
 mod kernels;
-mod engine;
 
 #[pymodule(gil_used = false)]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -85,7 +85,13 @@ impl Demo {
                 rotation: euler_xyz_to_matrix([u[3], u[4], u[5]]),
             })
             .collect();
-        Ok(Demo { actions, object_pos, lift_onset, wrist_offset, object_centric })
+        Ok(Demo {
+            actions,
+            object_pos,
+            lift_onset,
+            wrist_offset,
+            object_centric,
+        })
     }
 
     /// A demo from a whole recorded trajectory: `frames[0]` is its reset pose (the caller's reset command)
@@ -99,7 +105,10 @@ impl Demo {
         if frames.len() < 3 {
             return Err(Error::arg(
                 "trajectory",
-                format!("needs a reset frame and at least 2 action frames, got {} frames", frames.len()),
+                format!(
+                    "needs a reset frame and at least 2 action frames, got {} frames",
+                    frames.len()
+                ),
             ));
         }
         Demo::new(frames[1..].to_vec(), object_pos, lift_onset, wrist_offset)
@@ -150,7 +159,10 @@ impl Demo {
     pub fn palm_poses(&self) -> Vec<PalmPose> {
         self.object_centric
             .iter()
-            .map(|p| PalmPose { position: p.position + self.object_pos, rotation: p.rotation })
+            .map(|p| PalmPose {
+                position: p.position + self.object_pos,
+                rotation: p.rotation,
+            })
             .collect()
     }
 
@@ -166,7 +178,10 @@ fn check_finite(name: &str, v: &Vector3<f64>) -> Result<()> {
     if v.iter().all(|x| x.is_finite()) {
         Ok(())
     } else {
-        Err(Error::arg(name, format!("[{}, {}, {}] contains a non-finite value", v.x, v.y, v.z)))
+        Err(Error::arg(
+            name,
+            format!("[{}, {}, {}] contains a non-finite value", v.x, v.y, v.z),
+        ))
     }
 }
 
@@ -184,7 +199,20 @@ mod tests {
         (0..t)
             .map(|i| {
                 let s = i as f64;
-                [0.01 * s, 0.1, 0.2 + 0.002 * s, 0.3, -0.2, 0.1 * s, 0.0, 0.3, 0.05, 0.05, 0.0, 0.0]
+                [
+                    0.01 * s,
+                    0.1,
+                    0.2 + 0.002 * s,
+                    0.3,
+                    -0.2,
+                    0.1 * s,
+                    0.0,
+                    0.3,
+                    0.05,
+                    0.05,
+                    0.0,
+                    0.0,
+                ]
             })
             .collect()
     }

@@ -18,13 +18,22 @@ pub enum Error {
 
 impl Error {
     pub fn arg(name: impl Into<String>, msg: impl Into<String>) -> Self {
-        Error::InvalidArgument { name: name.into(), msg: msg.into() }
+        Error::InvalidArgument {
+            name: name.into(),
+            msg: msg.into(),
+        }
     }
     pub fn io(path: impl Into<PathBuf>, msg: impl std::fmt::Display) -> Self {
-        Error::Io { path: path.into(), msg: msg.to_string() }
+        Error::Io {
+            path: path.into(),
+            msg: msg.to_string(),
+        }
     }
     pub fn parse(path: impl Into<PathBuf>, msg: impl std::fmt::Display) -> Self {
-        Error::Parse { path: path.into(), msg: msg.to_string() }
+        Error::Parse {
+            path: path.into(),
+            msg: msg.to_string(),
+        }
     }
 }
 

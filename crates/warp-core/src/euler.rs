@@ -149,7 +149,10 @@ pub fn quat_to_xyzw(q: &UnitQuaternion<f64>) -> [f64; 4] {
 /// when a component is non-finite or the norm is zero.
 pub fn quat_from_xyzw(name: &str, xyzw: [f64; 4]) -> Result<UnitQuaternion<f64>> {
     if !xyzw.iter().all(|v| v.is_finite()) {
-        return Err(Error::arg(name, format!("quaternion {xyzw:?} contains a non-finite value")));
+        return Err(Error::arg(
+            name,
+            format!("quaternion {xyzw:?} contains a non-finite value"),
+        ));
     }
     let q = Quaternion::new(xyzw[3], xyzw[0], xyzw[1], xyzw[2]);
     if q.norm() < 1e-12 {
@@ -196,8 +199,16 @@ pub fn nearest_equivalent_euler_xyz(angles: [f64; 3], previous: [f64; 3]) -> [f6
         };
     }
     let first = [nearest_shift(a, pa), nearest_shift(b, pb), nearest_shift(c, pc)];
-    let second = [nearest_shift(a + PI, pa), nearest_shift(PI - b, pb), nearest_shift(c + PI, pc)];
-    if squared_distance(second, previous) < squared_distance(first, previous) { second } else { first }
+    let second = [
+        nearest_shift(a + PI, pa),
+        nearest_shift(PI - b, pb),
+        nearest_shift(c + PI, pc),
+    ];
+    if squared_distance(second, previous) < squared_distance(first, previous) {
+        second
+    } else {
+        first
+    }
 }
 
 /// `x + 2πk` for the integer k that brings it nearest `target`; `x` itself when k = 0.
@@ -278,7 +289,10 @@ mod tests {
     fn gimbal_lock_matches_scipy() {
         // scipy: from_euler('XYZ', (0.3, ±π/2, 0.5)).as_euler('XYZ') = (0.8, π/2, 0) / (−0.2, −π/2, 0).
         let up = matrix_to_euler_xyz(&euler_xyz_to_matrix([0.3, FRAC_PI_2, 0.5]));
-        assert!((up[0] - 0.8).abs() < 1e-12 && (up[1] - FRAC_PI_2).abs() < 1e-12 && up[2] == 0.0, "{up:?}");
+        assert!(
+            (up[0] - 0.8).abs() < 1e-12 && (up[1] - FRAC_PI_2).abs() < 1e-12 && up[2] == 0.0,
+            "{up:?}"
+        );
         let down = matrix_to_euler_xyz(&euler_xyz_to_matrix([0.3, -FRAC_PI_2, 0.5]));
         assert!((down[0] + 0.2).abs() < 1e-12 && (down[1] + FRAC_PI_2).abs() < 1e-12 && down[2] == 0.0);
         // Just inside the threshold scipy also locks (it returns (0.8, π/2 − 1e-8, 0)).
@@ -292,13 +306,20 @@ mod tests {
     #[test]
     fn rotation_check_rejects_non_rotations() {
         assert!(check_rotation_matrix("R", &euler_xyz_to_matrix([1.0, 2.0, 3.0])).is_ok());
-        let msg = check_rotation_matrix("R", &(2.0 * Matrix3::identity())).unwrap_err().to_string();
+        let msg = check_rotation_matrix("R", &(2.0 * Matrix3::identity()))
+            .unwrap_err()
+            .to_string();
         assert!(msg.starts_with("R: not a rotation matrix"), "{msg}");
         let reflection = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, -1.0));
         assert!(check_rotation_matrix("R", &reflection).is_err());
         let mut nan = Matrix3::identity();
         nan[(1, 2)] = f64::NAN;
-        assert!(check_rotation_matrix("rot", &nan).unwrap_err().to_string().contains("rot: "));
+        assert!(
+            check_rotation_matrix("rot", &nan)
+                .unwrap_err()
+                .to_string()
+                .contains("rot: ")
+        );
     }
 
     #[test]
@@ -309,7 +330,12 @@ mod tests {
         for i in 0..4 {
             assert!((q[i] - scipy[i]).abs() < 1e-8, "{q:?}");
         }
-        assert!(quat_from_xyzw("q", [0.0; 4]).unwrap_err().to_string().starts_with("q: "));
+        assert!(
+            quat_from_xyzw("q", [0.0; 4])
+                .unwrap_err()
+                .to_string()
+                .starts_with("q: ")
+        );
         assert!(quat_from_xyzw("q", [f64::NAN, 0.0, 0.0, 1.0]).is_err());
         // Not normalised on input: normalised like scipy.
         let doubled = quat_from_xyzw("q", [0.0, 0.0, 0.0, 2.0]).unwrap();

@@ -73,7 +73,10 @@ impl HandObjectFriction {
     /// `correlation_distance`); `slip_ratio`: a contact whose last friction impulse reached this fraction of
     /// its Coulomb limit counts as slipping and re-anchors; `dt`: the world's step, s.
     pub fn anchors(break_distance: f64, slip_ratio: f64, dt: f64) -> HandObjectFriction {
-        HandObjectFriction { anchors: true, ..HandObjectFriction::new(break_distance, slip_ratio, 0.0, dt) }
+        HandObjectFriction {
+            anchors: true,
+            ..HandObjectFriction::new(break_distance, slip_ratio, 0.0, dt)
+        }
     }
 
     /// Creep only, `creep` m/s per N of friction force.
@@ -95,7 +98,10 @@ impl HandObjectFriction {
     /// Call once before each `step_with_events`: starts a new step and forgets contacts that were absent
     /// from the last one.
     pub fn begin_step(&self) {
-        let mut st = self.state.lock().expect("anchor state is never poisoned: the hook does not panic while holding it");
+        let mut st = self
+            .state
+            .lock()
+            .expect("anchor state is never poisoned: the hook does not panic while holding it");
         let last = st.step;
         st.anchors.retain(|_, a| a.seen == last);
         st.step += 1;
@@ -131,7 +137,9 @@ fn inverse_point(pose: &Pose, world: Vector) -> Vector {
 
 impl PhysicsHooks for HandObjectFriction {
     fn modify_solver_contacts(&self, ctx: &mut ContactModificationContext) {
-        let (Some(b1), Some(b2)) = (ctx.rigid_body1, ctx.rigid_body2) else { return };
+        let (Some(b1), Some(b2)) = (ctx.rigid_body1, ctx.rigid_body2) else {
+            return;
+        };
         let (r1, r2) = (&ctx.bodies[b1], &ctx.bodies[b2]);
         if !r1.is_dynamic() || !r2.is_dynamic() {
             return;
@@ -141,7 +149,9 @@ impl PhysicsHooks for HandObjectFriction {
         let Some(m) = ctx.rigid_mut() else { return };
         if self.creep > 0.0 {
             for sc in m.solver_contacts.iter_mut() {
-                let Some(pt) = m.manifold.points.get(sc.contact_indices()[0] as usize) else { continue };
+                let Some(pt) = m.manifold.points.get(sc.contact_indices()[0] as usize) else {
+                    continue;
+                };
                 // Direction: the last substep's friction impulse on body 1 (world); size: the step's total.
                 let dir = pt.data.warmstart_tangent_world.normalize_or_zero();
                 let force = pt.data.tangent_impulse.norm() * self.inv_dt;
@@ -157,9 +167,15 @@ impl PhysicsHooks for HandObjectFriction {
         let step = st.step;
         let (mut kept, mut renewed) = (0, 0);
         for sc in m.solver_contacts.iter_mut() {
-            let Some(pt) = m.manifold.points.get(sc.contact_indices()[0] as usize) else { continue };
+            let Some(pt) = m.manifold.points.get(sc.contact_indices()[0] as usize) else {
+                continue;
+            };
             let key = (c1, c2, pt.fid1.0, pt.fid2.0);
-            let fresh = Anchor { local1: inverse_point(&pose1, sc.anchor1), local2: inverse_point(&pose2, sc.anchor2), seen: step };
+            let fresh = Anchor {
+                local1: inverse_point(&pose1, sc.anchor1),
+                local2: inverse_point(&pose2, sc.anchor2),
+                seen: step,
+            };
             let limit = mu * pt.data.impulse;
             let slipped = pt.data.tangent_impulse.norm() >= self.slip_ratio * limit;
             let known = st.anchors.contains_key(&key);

@@ -141,11 +141,19 @@ pub struct Drive {
 
 impl Drive {
     /// The challenge's wrist drive (task-spec §3.3), no armature.
-    pub const CHALLENGE_WRIST: Drive =
-        Drive { stiffness: WRIST_STIFFNESS, damping: WRIST_DAMPING, max_force: WRIST_MAX_FORCE, armature: 0.0 };
+    pub const CHALLENGE_WRIST: Drive = Drive {
+        stiffness: WRIST_STIFFNESS,
+        damping: WRIST_DAMPING,
+        max_force: WRIST_MAX_FORCE,
+        armature: 0.0,
+    };
     /// The challenge's finger drive (task-spec §3.3), no armature.
-    pub const CHALLENGE_FINGER: Drive =
-        Drive { stiffness: FINGER_STIFFNESS, damping: FINGER_DAMPING, max_force: FINGER_MAX_FORCE, armature: 0.0 };
+    pub const CHALLENGE_FINGER: Drive = Drive {
+        stiffness: FINGER_STIFFNESS,
+        damping: FINGER_DAMPING,
+        max_force: FINGER_MAX_FORCE,
+        armature: 0.0,
+    };
 
     fn validate(&self, name: &str) -> Result<()> {
         for (field, v) in [
@@ -155,7 +163,10 @@ impl Drive {
             ("armature", self.armature),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::arg(format!("{name}.{field}"), format!("must be finite and >= 0, got {v}")));
+                return Err(Error::arg(
+                    format!("{name}.{field}"),
+                    format!("must be finite and >= 0, got {v}"),
+                ));
             }
         }
         Ok(())
@@ -285,7 +296,10 @@ impl HandOptions {
             ));
         }
         if !(self.massless_link_mass.is_finite() && self.massless_link_mass > 0.0) {
-            return Err(Error::arg("massless_link_mass", format!("must be finite and > 0, got {}", self.massless_link_mass)));
+            return Err(Error::arg(
+                "massless_link_mass",
+                format!("must be finite and > 0, got {}", self.massless_link_mass),
+            ));
         }
         Ok(())
     }
@@ -310,7 +324,10 @@ pub fn inertia_equivalent_box(mass: f64, principal_inertia: &Vector3<f64>) -> Re
     if !squares.iter().all(|s| s.is_finite() && *s > 0.0) {
         return Err(Error::arg(
             "principal_inertia",
-            format!("{:?} violates the triangle inequality: no box has these moments", i.as_slice()),
+            format!(
+                "{:?} violates the triangle inequality: no box has these moments",
+                i.as_slice()
+            ),
         ));
     }
     Ok(squares.map(f64::sqrt) / 2.0)
@@ -326,6 +343,21 @@ pub fn palm_approximation() -> Collider {
     Collider {
         pose: Isometry3::from_parts(Translation3::from(Vector3::from(PALM_COM)), UnitQuaternion::identity()),
         shape: ColliderShape::Cuboid { half_extents },
+    }
+}
+
+impl Joint {
+    /// A virtual wrist joint: driven by one of the 6 wrist commands.
+    pub fn is_wrist(&self) -> bool {
+        matches!(self.command, JointCommand::Action(i) if i < NUM_WRIST_COMMANDS)
+    }
+
+    /// Whether the simulation enforces this joint's range. Finger joints keep their URDF limits (PhysX
+    /// enforces them, task-spec §3.2); the virtual prismatic limits (±5 m) lie far outside the 1 m table and
+    /// would cost a constraint row each, so they are skipped; the virtual revolute limits (±π) only under the
+    /// `wrist_angle_limits` quirk.
+    pub fn limit_enforced(&self, wrist_angle_limits: bool) -> bool {
+        !self.is_wrist() || (self.kind == JointKind::Revolute && wrist_angle_limits)
     }
 }
 
@@ -346,23 +378,47 @@ impl HandModel {
     pub fn validate(&self) -> Result<()> {
         let bad = |field: String, msg: String| Err(Error::arg(field, msg));
         if self.joints.len() != NUM_JOINTS || self.links.len() != NUM_JOINTS + 1 {
-            return bad("joints".into(), format!("expected {NUM_JOINTS} joints and {} links, got {} and {}", NUM_JOINTS + 1, self.joints.len(), self.links.len()));
+            return bad(
+                "joints".into(),
+                format!(
+                    "expected {NUM_JOINTS} joints and {} links, got {} and {}",
+                    NUM_JOINTS + 1,
+                    self.joints.len(),
+                    self.links.len()
+                ),
+            );
         }
         let mut slots = [false; NUM_COMMANDS];
         for (j, joint) in self.joints.iter().enumerate() {
             let field = format!("joints[{j}] ({})", joint.name);
             if joint.child != j + 1 || joint.parent >= joint.child {
-                return bad(field, format!("parent {} / child {}: joint i must have child link i + 1 and an earlier parent", joint.parent, joint.child));
+                return bad(
+                    field,
+                    format!(
+                        "parent {} / child {}: joint i must have child link i + 1 and an earlier parent",
+                        joint.parent, joint.child
+                    ),
+                );
             }
             if !(joint.lower.is_finite() && joint.upper.is_finite() && joint.lower <= joint.upper) {
-                return bad(field, format!("limits [{}, {}] are not finite and ordered", joint.lower, joint.upper));
+                return bad(
+                    field,
+                    format!("limits [{}, {}] are not finite and ordered", joint.lower, joint.upper),
+                );
             }
             match joint.command {
                 JointCommand::Action(i) if i < NUM_COMMANDS && !slots[i] => slots[i] = true,
-                JointCommand::Action(i) => return bad(field, format!("command slot {i} is out of range or used twice")),
+                JointCommand::Action(i) => {
+                    return bad(field, format!("command slot {i} is out of range or used twice"));
+                }
                 JointCommand::Coupled { joint: d, ratio } => {
-                    if !matches!(self.joints.get(d).map(|x| x.command), Some(JointCommand::Action(_))) || !ratio.is_finite() {
-                        return bad(field, format!("coupling to joint {d} with ratio {ratio}: the driver must be an Action joint"));
+                    if !matches!(self.joints.get(d).map(|x| x.command), Some(JointCommand::Action(_)))
+                        || !ratio.is_finite()
+                    {
+                        return bad(
+                            field,
+                            format!("coupling to joint {d} with ratio {ratio}: the driver must be an Action joint"),
+                        );
                     }
                 }
             }
@@ -408,8 +464,14 @@ impl HandModel {
         let mut poses = vec![root; self.links.len()];
         for (joint, &qj) in self.joints.iter().zip(q) {
             let motion = match joint.kind {
-                JointKind::Prismatic => Isometry3::from_parts(Translation3::from(joint.axis.into_inner() * qj), UnitQuaternion::identity()),
-                JointKind::Revolute => Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&joint.axis, qj)),
+                JointKind::Prismatic => Isometry3::from_parts(
+                    Translation3::from(joint.axis.into_inner() * qj),
+                    UnitQuaternion::identity(),
+                ),
+                JointKind::Revolute => Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&joint.axis, qj),
+                ),
             };
             poses[joint.child] = poses[joint.parent] * joint.origin * motion;
         }
@@ -421,7 +483,10 @@ impl HandModel {
     pub fn describe(&self, context: &HandContext) -> HandDescription {
         let pose = |p: &Isometry3<f64>| {
             let q = p.rotation.coords; // nalgebra stores (i, j, k, w) = xyzw
-            ([p.translation.x, p.translation.y, p.translation.z], [q.x, q.y, q.z, q.w])
+            (
+                [p.translation.x, p.translation.y, p.translation.z],
+                [q.x, q.y, q.z, q.w],
+            )
         };
         let links = self
             .links
@@ -437,13 +502,16 @@ impl HandModel {
                     .map(|c| {
                         let (pos, quat_xyzw) = pose(&c.pose);
                         let shape = match &c.shape {
-                            ColliderShape::ConvexHull { points } => {
-                                ShapeDescription::Hull { points: points.iter().map(|p| [p.x, p.y, p.z]).collect() }
-                            }
-                            ColliderShape::Cuboid { half_extents } => ShapeDescription::Box { half_extents: (*half_extents).into() },
-                            ColliderShape::Capsule { half_height, radius } => {
-                                ShapeDescription::Capsule { half_height: *half_height, radius: *radius }
-                            }
+                            ColliderShape::ConvexHull { points } => ShapeDescription::Hull {
+                                points: points.iter().map(|p| [p.x, p.y, p.z]).collect(),
+                            },
+                            ColliderShape::Cuboid { half_extents } => ShapeDescription::Box {
+                                half_extents: (*half_extents).into(),
+                            },
+                            ColliderShape::Capsule { half_height, radius } => ShapeDescription::Capsule {
+                                half_height: *half_height,
+                                radius: *radius,
+                            },
                             ColliderShape::Sphere { radius } => ShapeDescription::Sphere { radius: *radius },
                         };
                         ColliderDescription { pos, quat_xyzw, shape }
@@ -474,6 +542,7 @@ impl HandModel {
                     damping: j.drive.damping,
                     max_force: j.drive.max_force,
                     armature: j.drive.armature,
+                    limited: j.limit_enforced(context.wrist_angle_limits),
                     command: match j.command {
                         JointCommand::Action(action) => CommandDescription::Action { action },
                         JointCommand::Coupled { joint, ratio } => CommandDescription::Coupled { coupled: joint, ratio },
@@ -509,6 +578,8 @@ pub struct HandContext {
     pub link_linear_damping: f64,
     /// Angular velocity damping of every hand link (1/s; the challenge: 1).
     pub link_angular_damping: f64,
+    /// The `wrist_angle_limits` quirk: whether the virtual revolute joints' ranges are enforced.
+    pub wrist_angle_limits: bool,
 }
 
 /// `engine.describe_hand()`: the hand exactly as simulated (docs/architecture.md).
@@ -607,6 +678,8 @@ pub struct JointDescription {
     pub max_force: f64,
     /// Armature.
     pub armature: f64,
+    /// Whether the simulation enforces `lower` / `upper` ([`Joint::limit_enforced`]).
+    pub limited: bool,
     /// `{"action": i}` or `{"coupled": joint index, "ratio": r}`.
     pub command: CommandDescription,
 }
@@ -653,7 +726,10 @@ impl Builder<'_> {
     fn build(&self, doc: &roxmltree::Document) -> Result<HandModel> {
         let robot = doc.root_element();
         if robot.tag_name().name() != "robot" {
-            return Err(self.err(format!("the root element is <{}>, expected <robot>", robot.tag_name().name())));
+            return Err(self.err(format!(
+                "the root element is <{}>, expected <robot>",
+                robot.tag_name().name()
+            )));
         }
         // Links by name, in file order.
         let mut link_nodes: Vec<(String, Node)> = Vec::new();
@@ -680,13 +756,21 @@ impl Builder<'_> {
             }
             parent_joint.insert(&rj.child, j);
         }
-        let roots: Vec<&str> = link_nodes.iter().map(|(n, _)| n.as_str()).filter(|n| !parent_joint.contains_key(n)).collect();
+        let roots: Vec<&str> = link_nodes
+            .iter()
+            .map(|(n, _)| n.as_str())
+            .filter(|n| !parent_joint.contains_key(n))
+            .collect();
         if roots.len() != 1 {
-            return Err(self.err(format!("expected exactly one root link (a link that is no joint's child), found {roots:?}")));
+            return Err(self.err(format!(
+                "expected exactly one root link (a link that is no joint's child), found {roots:?}"
+            )));
         }
         let root = roots[0];
         if root != ROOT_LINK {
-            return Err(self.err(format!("the root link is '{root}', expected '{ROOT_LINK}' (the hand with its 6 virtual wrist joints)")));
+            return Err(self.err(format!(
+                "the root link is '{root}', expected '{ROOT_LINK}' (the hand with its 6 virtual wrist joints)"
+            )));
         }
 
         // Depth-first order from the root, branches in alphabetical order of joint names (Isaac DOF order).
@@ -697,14 +781,21 @@ impl Builder<'_> {
             stack.extend(children_sorted(&raw_joints, &raw_joints[j].child).into_iter().rev());
         }
         if order.len() + 1 != link_nodes.len() {
-            let reached: Vec<&str> = std::iter::once(root).chain(order.iter().map(|&j| raw_joints[j].child.as_str())).collect();
-            let unreached: Vec<&str> =
-                link_nodes.iter().map(|(n, _)| n.as_str()).filter(|n| !reached.contains(n)).collect();
+            let reached: Vec<&str> = std::iter::once(root)
+                .chain(order.iter().map(|&j| raw_joints[j].child.as_str()))
+                .collect();
+            let unreached: Vec<&str> = link_nodes
+                .iter()
+                .map(|(n, _)| n.as_str())
+                .filter(|n| !reached.contains(n))
+                .collect();
             return Err(self.err(format!("links not connected to the root '{root}': {unreached:?}")));
         }
 
         // Links in tree order: the root, then each joint's child.
-        let link_order: Vec<&str> = std::iter::once(root).chain(order.iter().map(|&j| raw_joints[j].child.as_str())).collect();
+        let link_order: Vec<&str> = std::iter::once(root)
+            .chain(order.iter().map(|&j| raw_joints[j].child.as_str()))
+            .collect();
         let link_index: HashMap<&str, usize> = link_order.iter().enumerate().map(|(i, n)| (*n, i)).collect();
         let mut palm_approximated = false;
         let mut links = Vec::with_capacity(link_order.len());
@@ -716,7 +807,12 @@ impl Builder<'_> {
         }
 
         let joints = self.joints(&raw_joints, &order, &link_index)?;
-        let hand = HandModel { links, joints, source: self.path.display().to_string(), palm_approximated };
+        let hand = HandModel {
+            links,
+            joints,
+            source: self.path.display().to_string(),
+            palm_approximated,
+        };
         hand.validate().map_err(|e| self.err(e))?;
         Ok(hand)
     }
@@ -746,7 +842,11 @@ impl Builder<'_> {
         // The wrist chain: root → x → y → z → roll → pitch → yaw → palm, as the Euler convention needs.
         for (k, name) in COMMAND_JOINTS[..NUM_WRIST_COMMANDS].iter().enumerate() {
             let rj = &raw[order[k]];
-            let expected_kind = if k < 3 { JointKind::Prismatic } else { JointKind::Revolute };
+            let expected_kind = if k < 3 {
+                JointKind::Prismatic
+            } else {
+                JointKind::Revolute
+            };
             if rj.name != *name || rj.kind != expected_kind {
                 return Err(self.err(format!(
                     "the virtual wrist chain must be {:?} (prismatic x, y, z, revolute roll, pitch, yaw) from '{ROOT_LINK}'; DOF {k} is '{}' ({:?})",
@@ -773,7 +873,10 @@ impl Builder<'_> {
                 (None, Some(slot)) => JointCommand::Action(slot),
                 (Some((driver, ratio)), _) => {
                     let Some(d) = index_of(driver) else {
-                        return Err(self.err(format!("joint '{}': <mimic joint=\"{driver}\"> names no joint", rj.name)));
+                        return Err(self.err(format!(
+                            "joint '{}': <mimic joint=\"{driver}\"> names no joint",
+                            rj.name
+                        )));
                     };
                     if raw[order[d]].mimic.is_some() {
                         return Err(self.err(format!(
@@ -782,7 +885,10 @@ impl Builder<'_> {
                         )));
                     }
                     coupled += 1;
-                    JointCommand::Coupled { joint: d, ratio: *ratio }
+                    JointCommand::Coupled {
+                        joint: d,
+                        ratio: *ratio,
+                    }
                 }
                 (None, None) => {
                     return Err(self.err(format!(
@@ -821,7 +927,9 @@ impl Builder<'_> {
             "prismatic" => JointKind::Prismatic,
             "revolute" => JointKind::Revolute,
             other => {
-                return Err(self.err(format!("{ctx}: type=\"{other}\" is not supported (only revolute and prismatic)")));
+                return Err(self.err(format!(
+                    "{ctx}: type=\"{other}\" is not supported (only revolute and prismatic)"
+                )));
             }
         };
         let link_ref = |tag: &str| -> Result<String> {
@@ -836,10 +944,13 @@ impl Builder<'_> {
         let child = link_ref("child")?;
         let origin = self.origin(node, &ctx)?;
         let axis = match node.children().find(|n| n.has_tag_name("axis")) {
-            Some(el) => self.vec3(el, "xyz", &format!("{ctx} <axis>"))?.unwrap_or_else(Vector3::x),
+            Some(el) => self
+                .vec3(el, "xyz", &format!("{ctx} <axis>"))?
+                .unwrap_or_else(Vector3::x),
             None => Vector3::x(), // URDF default
         };
-        let axis = Unit::try_new(axis, 1e-12).ok_or_else(|| self.err(format!("{ctx}: <axis xyz> is the zero vector")))?;
+        let axis =
+            Unit::try_new(axis, 1e-12).ok_or_else(|| self.err(format!("{ctx}: <axis xyz> is the zero vector")))?;
         let limit = self.child(node, "limit", &ctx)?;
         let limit_ctx = format!("{ctx} <limit>");
         let lower = self.number(limit, "lower", &limit_ctx)?.unwrap_or(0.0);
@@ -862,7 +973,17 @@ impl Builder<'_> {
                 Some((driver, multiplier))
             }
         };
-        Ok(RawJoint { name, kind, parent, child, origin, axis, lower, upper, mimic })
+        Ok(RawJoint {
+            name,
+            kind,
+            parent,
+            child,
+            origin,
+            axis,
+            lower,
+            upper,
+            mimic,
+        })
     }
 
     /// Builds one link; the flag says whether the palm approximation replaced a missing mesh.
@@ -872,7 +993,8 @@ impl Builder<'_> {
         let ictx = format!("{ctx} <inertial>");
         let frame = self.origin(inertial, &ictx)?;
         let mass_el = self.child(inertial, "mass", &ictx)?;
-        let mass = self.number(mass_el, "value", &format!("{ictx} <mass>"))?
+        let mass = self
+            .number(mass_el, "value", &format!("{ictx} <mass>"))?
             .ok_or_else(|| self.err(format!("{ictx} <mass>: missing attribute 'value'")))?;
         if mass < 0.0 {
             return Err(self.err(format!("{ictx} <mass value=\"{mass}\">: negative mass")));
@@ -909,26 +1031,53 @@ impl Builder<'_> {
                 .ok_or_else(|| self.err(format!("{cctx} <geometry> is empty")))?;
             let gctx = format!("{cctx} <{}>", shape_el.tag_name().name());
             let positive = |key: &str| -> Result<f64> {
-                let v = self.number(shape_el, key, &gctx)?.ok_or_else(|| self.err(format!("{gctx}: missing attribute '{key}'")))?;
-                if v > 0.0 { Ok(v) } else { Err(self.err(format!("{gctx}: {key}=\"{v}\" must be > 0"))) }
+                let v = self
+                    .number(shape_el, key, &gctx)?
+                    .ok_or_else(|| self.err(format!("{gctx}: missing attribute '{key}'")))?;
+                if v > 0.0 {
+                    Ok(v)
+                } else {
+                    Err(self.err(format!("{gctx}: {key}=\"{v}\" must be > 0")))
+                }
             };
             let collider = match shape_el.tag_name().name() {
                 "box" => {
-                    let size = self.vec3(shape_el, "size", &gctx)?.ok_or_else(|| self.err(format!("{gctx}: missing attribute 'size'")))?;
+                    let size = self
+                        .vec3(shape_el, "size", &gctx)?
+                        .ok_or_else(|| self.err(format!("{gctx}: missing attribute 'size'")))?;
                     if !size.iter().all(|s| *s > 0.0) {
                         return Err(self.err(format!("{gctx}: size must be > 0, got {:?}", size.as_slice())));
                     }
-                    Collider { pose, shape: ColliderShape::Cuboid { half_extents: size / 2.0 } }
+                    Collider {
+                        pose,
+                        shape: ColliderShape::Cuboid {
+                            half_extents: size / 2.0,
+                        },
+                    }
                 }
-                "sphere" => Collider { pose, shape: ColliderShape::Sphere { radius: positive("radius")? } },
+                "sphere" => Collider {
+                    pose,
+                    shape: ColliderShape::Sphere {
+                        radius: positive("radius")?,
+                    },
+                },
                 "cylinder" => {
                     let (radius, length) = (positive("radius")?, positive("length")?);
-                    let hull = self.hull(&cylinder_points(radius, length, self.options.hull_budget), &gctx, self.path)?;
-                    Collider { pose, shape: ColliderShape::ConvexHull { points: hull } }
+                    let hull = self.hull(
+                        &cylinder_points(radius, length, self.options.hull_budget),
+                        &gctx,
+                        self.path,
+                    )?;
+                    Collider {
+                        pose,
+                        shape: ColliderShape::ConvexHull { points: hull },
+                    }
                 }
                 "mesh" => {
                     let filename = self.attr(shape_el, "filename", &gctx)?;
-                    let scale = self.vec3(shape_el, "scale", &gctx)?.unwrap_or_else(|| Vector3::repeat(1.0));
+                    let scale = self
+                        .vec3(shape_el, "scale", &gctx)?
+                        .unwrap_or_else(|| Vector3::repeat(1.0));
                     let mesh_path = resolve_mesh_path(self.path, filename);
                     if !mesh_path.exists() {
                         if name == PALM_LINK {
@@ -938,21 +1087,40 @@ impl Builder<'_> {
                         }
                         return Err(Error::io(
                             &mesh_path,
-                            format!("collision mesh not found ({gctx} filename=\"{filename}\" in {})", self.path.display()),
+                            format!(
+                                "collision mesh not found ({gctx} filename=\"{filename}\" in {})",
+                                self.path.display()
+                            ),
                         ));
                     }
                     let points = mesh::scale_points(&mesh::read_points(&mesh_path)?, &scale);
                     // Bake the collision origin into the points: hull points are in the link frame.
                     let points: Vec<Point3<f64>> = points.iter().map(|p| pose * p).collect();
                     let hull = self.hull(&points, &format!("{ctx} <collision>[{k}]"), &mesh_path)?;
-                    Collider { pose: Isometry3::identity(), shape: ColliderShape::ConvexHull { points: hull } }
+                    Collider {
+                        pose: Isometry3::identity(),
+                        shape: ColliderShape::ConvexHull { points: hull },
+                    }
                 }
                 other => return Err(self.err(format!("{cctx}: unsupported geometry <{other}>"))),
             };
             colliders.push(collider);
         }
-        let mass = if mass == 0.0 { self.options.massless_link_mass } else { mass };
-        Ok((Link { name: name.to_string(), mass, com: frame.translation.vector, inertia, colliders }, approximated))
+        let mass = if mass == 0.0 {
+            self.options.massless_link_mass
+        } else {
+            mass
+        };
+        Ok((
+            Link {
+                name: name.to_string(),
+                mass,
+                com: frame.translation.vector,
+                inertia,
+                colliders,
+            },
+            approximated,
+        ))
     }
 
     /// Convex hull of `points`, simplified to the budget; errors name `file` and `ctx`.
@@ -966,15 +1134,20 @@ impl Builder<'_> {
     // -- XML helpers: every error names the file and the element ---------------------------------------
 
     fn attr<'a>(&self, node: Node<'a>, key: &str, ctx: &str) -> Result<&'a str> {
-        node.attribute(key).ok_or_else(|| self.err(format!("{ctx}: missing attribute '{key}'")))
+        node.attribute(key)
+            .ok_or_else(|| self.err(format!("{ctx}: missing attribute '{key}'")))
     }
 
     fn child<'a>(&self, node: Node<'a>, tag: &str, ctx: &str) -> Result<Node<'a>> {
-        node.children().find(|n| n.has_tag_name(tag)).ok_or_else(|| self.err(format!("{ctx}: missing <{tag}>")))
+        node.children()
+            .find(|n| n.has_tag_name(tag))
+            .ok_or_else(|| self.err(format!("{ctx}: missing <{tag}>")))
     }
 
     fn number(&self, node: Node, key: &str, ctx: &str) -> Result<Option<f64>> {
-        let Some(text) = node.attribute(key) else { return Ok(None) };
+        let Some(text) = node.attribute(key) else {
+            return Ok(None);
+        };
         match text.trim().parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(Some(v)),
             _ => Err(self.err(format!("{ctx}: {key}=\"{text}\" is not a finite number"))),
@@ -982,8 +1155,14 @@ impl Builder<'_> {
     }
 
     fn vec3(&self, node: Node, key: &str, ctx: &str) -> Result<Option<Vector3<f64>>> {
-        let Some(text) = node.attribute(key) else { return Ok(None) };
-        let values: Vec<f64> = text.split_whitespace().filter_map(|t| t.parse::<f64>().ok()).filter(|v| v.is_finite()).collect();
+        let Some(text) = node.attribute(key) else {
+            return Ok(None);
+        };
+        let values: Vec<f64> = text
+            .split_whitespace()
+            .filter_map(|t| t.parse::<f64>().ok())
+            .filter(|v| v.is_finite())
+            .collect();
         if values.len() != 3 || text.split_whitespace().count() != 3 {
             return Err(self.err(format!("{ctx}: {key}=\"{text}\" must be 3 finite numbers")));
         }
@@ -992,7 +1171,9 @@ impl Builder<'_> {
 
     /// `<origin xyz rpy>` of `node` (identity when absent).
     fn origin(&self, node: Node, ctx: &str) -> Result<Isometry3<f64>> {
-        let Some(el) = node.children().find(|n| n.has_tag_name("origin")) else { return Ok(Isometry3::identity()) };
+        let Some(el) = node.children().find(|n| n.has_tag_name("origin")) else {
+            return Ok(Isometry3::identity());
+        };
         let octx = format!("{ctx} <origin>");
         let xyz = self.vec3(el, "xyz", &octx)?.unwrap_or_else(Vector3::zeros);
         let rpy = self.vec3(el, "rpy", &octx)?.unwrap_or_else(Vector3::zeros);
@@ -1017,7 +1198,11 @@ fn resolve_mesh_path(urdf: &Path, filename: &str) -> PathBuf {
     }
     let filename = filename.strip_prefix("file://").unwrap_or(filename);
     let p = Path::new(filename);
-    if p.is_absolute() { p.to_path_buf() } else { folder.join(p) }
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        folder.join(p)
+    }
 }
 
 /// Vertices of the prism inscribed in a z-axis cylinder: two regular polygons of
@@ -1077,7 +1262,9 @@ mod tests {
     }
 
     fn load_err(path: &Path) -> String {
-        HandModel::from_urdf(path, &HandOptions::default()).unwrap_err().to_string()
+        HandModel::from_urdf(path, &HandOptions::default())
+            .unwrap_err()
+            .to_string()
     }
 
     /// The checks every O6 model (built-in or official) must pass.
@@ -1097,7 +1284,11 @@ mod tests {
         assert_eq!(parent_name("rh_ring_mcp_pitch"), PALM_LINK);
         // Command slots and couplings.
         for (slot, name) in COMMAND_JOINTS.iter().enumerate() {
-            assert_eq!(hand.joints[hand.joint_index(name).unwrap()].command, JointCommand::Action(slot), "{name}");
+            assert_eq!(
+                hand.joints[hand.joint_index(name).unwrap()].command,
+                JointCommand::Action(slot),
+                "{name}"
+            );
         }
         for (coupled, driver, ratio) in [
             ("rh_index_dip", "rh_index_mcp_pitch", 0.89),
@@ -1107,11 +1298,22 @@ mod tests {
             ("rh_thumb_ip", "rh_thumb_cmc_pitch", 1.86),
         ] {
             let j = &hand.joints[hand.joint_index(coupled).unwrap()];
-            assert_eq!(j.command, JointCommand::Coupled { joint: hand.joint_index(driver).unwrap(), ratio }, "{coupled}");
+            assert_eq!(
+                j.command,
+                JointCommand::Coupled {
+                    joint: hand.joint_index(driver).unwrap(),
+                    ratio
+                },
+                "{coupled}"
+            );
         }
         // Kinds, axes, limits (task-spec §3.2).
         for (k, j) in hand.joints.iter().enumerate() {
-            let expected_kind = if k < 3 { JointKind::Prismatic } else { JointKind::Revolute };
+            let expected_kind = if k < 3 {
+                JointKind::Prismatic
+            } else {
+                JointKind::Revolute
+            };
             assert_eq!(j.kind, expected_kind, "{}", j.name);
             let (lower, upper, axis) = match j.name.as_str() {
                 "virtual_joint_x" => (-5.0, 5.0, Vector3::x()),
@@ -1129,11 +1331,31 @@ mod tests {
             };
             assert_eq!((j.lower, j.upper), (lower, upper), "{}", j.name);
             assert_eq!(j.axis.into_inner(), axis, "{}", j.name);
-            let drive = if k < NUM_WRIST_COMMANDS { Drive::CHALLENGE_WRIST } else { Drive::CHALLENGE_FINGER };
+            let drive = if k < NUM_WRIST_COMMANDS {
+                Drive::CHALLENGE_WRIST
+            } else {
+                Drive::CHALLENGE_FINGER
+            };
             assert_eq!(j.drive, drive, "{}", j.name);
         }
-        assert_eq!(Drive::CHALLENGE_WRIST, Drive { stiffness: 40000.0, damping: 80.0, max_force: 1000.0, armature: 0.0 });
-        assert_eq!(Drive::CHALLENGE_FINGER, Drive { stiffness: 10000.0, damping: 20.0, max_force: 500.0, armature: 0.0 });
+        assert_eq!(
+            Drive::CHALLENGE_WRIST,
+            Drive {
+                stiffness: 40000.0,
+                damping: 80.0,
+                max_force: 1000.0,
+                armature: 0.0
+            }
+        );
+        assert_eq!(
+            Drive::CHALLENGE_FINGER,
+            Drive {
+                stiffness: 10000.0,
+                damping: 20.0,
+                max_force: 500.0,
+                armature: 0.0
+            }
+        );
         // Masses: the hand proper weighs 0.114 kg (task-spec §3.2); massless links got the configured mass.
         let hand_mass: f64 = hand.links[6..].iter().map(|l| l.mass).sum();
         assert!((hand_mass - 0.114).abs() < 5e-4, "{hand_mass}");
@@ -1146,14 +1368,18 @@ mod tests {
         for l in &hand.links[7..] {
             assert_eq!(l.colliders.len(), 1, "{}", l.name);
             assert_eq!(l.colliders[0].pose, Isometry3::identity());
-            assert!(matches!(&l.colliders[0].shape, ColliderShape::ConvexHull { points } if points.len() <= mesh::DEFAULT_HULL_BUDGET));
+            assert!(
+                matches!(&l.colliders[0].shape, ColliderShape::ConvexHull { points } if points.len() <= mesh::DEFAULT_HULL_BUDGET)
+            );
         }
         let palm = &hand.links[6].colliders;
         assert_eq!(palm.len(), 1);
         let expected = palm_approximation();
         assert!((palm[0].pose.translation.vector - expected.pose.translation.vector).norm() < 1e-15);
         assert!(palm[0].pose.rotation.angle() < 1e-15);
-        let (ColliderShape::Cuboid { half_extents: got }, ColliderShape::Cuboid { half_extents: want }) = (&palm[0].shape, &expected.shape) else {
+        let (ColliderShape::Cuboid { half_extents: got }, ColliderShape::Cuboid { half_extents: want }) =
+            (&palm[0].shape, &expected.shape)
+        else {
             panic!("palm collider is not a box: {:?}", palm[0].shape)
         };
         assert!((got - want).norm() < 1e-15, "{got} vs {want}");
@@ -1165,7 +1391,9 @@ mod tests {
         assert_o6_structure(&hand);
         assert!(!hand.palm_approximated, "the built-in carries its palm box explicitly");
         for l in &hand.links[7..] {
-            let ColliderShape::ConvexHull { points } = &l.colliders[0].shape else { unreachable!() };
+            let ColliderShape::ConvexHull { points } = &l.colliders[0].shape else {
+                unreachable!()
+            };
             assert!(points.len() <= 32, "{}: {}", l.name, points.len());
         }
         assert!(hand.source.ends_with("o6_builtin.urdf"));
@@ -1178,10 +1406,24 @@ mod tests {
         assert_o6_structure(&hand);
         assert!(hand.palm_approximated);
         // PhysX's budget is respected too.
-        let full = HandModel::from_urdf(&urdf, &HandOptions { hull_budget: mesh::PHYSX_MAX_HULL_VERTICES, ..Default::default() }).unwrap();
+        let full = HandModel::from_urdf(
+            &urdf,
+            &HandOptions {
+                hull_budget: mesh::PHYSX_MAX_HULL_VERTICES,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         for l in &full.links[7..] {
-            let ColliderShape::ConvexHull { points } = &l.colliders[0].shape else { unreachable!() };
-            assert!(points.len() <= 255 && points.len() > 200, "{}: {}", l.name, points.len());
+            let ColliderShape::ConvexHull { points } = &l.colliders[0].shape else {
+                unreachable!()
+            };
+            assert!(
+                points.len() <= 255 && points.len() > 200,
+                "{}: {}",
+                l.name,
+                points.len()
+            );
         }
     }
 
@@ -1194,24 +1436,45 @@ mod tests {
         let ours = builtin();
         for (a, b) in official.joints.iter().zip(&ours.joints) {
             assert_eq!(a.name, b.name);
-            assert!((a.origin.translation.vector - b.origin.translation.vector).norm() < 1e-15, "{}", a.name);
+            assert!(
+                (a.origin.translation.vector - b.origin.translation.vector).norm() < 1e-15,
+                "{}",
+                a.name
+            );
             assert!(a.origin.rotation.angle_to(&b.origin.rotation) < 1e-12, "{}", a.name);
-            assert_eq!((a.axis, a.lower, a.upper, a.command, a.kind, a.parent), (b.axis, b.lower, b.upper, b.command, b.kind, b.parent));
+            assert_eq!(
+                (a.axis, a.lower, a.upper, a.command, a.kind, a.parent),
+                (b.axis, b.lower, b.upper, b.command, b.kind, b.parent)
+            );
         }
-        eprintln!("{:<28} {:>5} {:>5} {:>12} {:>9}", "link", "full", "ours", "Hausdorff mm", "vol ratio");
+        eprintln!(
+            "{:<28} {:>5} {:>5} {:>12} {:>9}",
+            "link", "full", "ours", "Hausdorff mm", "vol ratio"
+        );
         for (a, b) in official.links.iter().zip(&ours.links) {
             assert_eq!(a.name, b.name);
             assert_eq!(a.mass, b.mass, "{}", a.name);
             assert_eq!(a.com, b.com, "{}", a.name);
             assert!((a.inertia - b.inertia).norm() < 1e-20, "{}", a.name);
-            let Some(mesh_name) = a.name.strip_prefix("rh_").filter(|_| a.name != PALM_LINK) else { continue };
+            let Some(mesh_name) = a.name.strip_prefix("rh_").filter(|_| a.name != PALM_LINK) else {
+                continue;
+            };
             let stl = urdf.parent().unwrap().join(format!("meshes/{mesh_name}.STL"));
             let full = ConvexHull::new(&mesh::read_points(&stl).unwrap()).unwrap();
-            let ColliderShape::ConvexHull { points } = &b.colliders[0].shape else { unreachable!() };
+            let ColliderShape::ConvexHull { points } = &b.colliders[0].shape else {
+                unreachable!()
+            };
             let fit = ConvexHull::new(points).unwrap();
             let h = mesh::hausdorff_distance(&full, &fit);
             // Measured by make_builtin.py: 0.42–1.09 mm, volume IoU 0.943–0.961.
-            eprintln!("{:<28} {:>5} {:>5} {:>12.3} {:>9.3}", a.name, full.points().len(), fit.points().len(), h * 1e3, fit.volume() / full.volume());
+            eprintln!(
+                "{:<28} {:>5} {:>5} {:>12.3} {:>9.3}",
+                a.name,
+                full.points().len(),
+                fit.points().len(),
+                h * 1e3,
+                fit.volume() / full.volume()
+            );
             assert!(h < 1.15e-3, "{}: Hausdorff {h}", a.name);
             assert!((fit.volume() / full.volume() - 1.0).abs() < 0.1, "{}", a.name);
         }
@@ -1219,16 +1482,34 @@ mod tests {
 
     #[test]
     fn hand_rpy_is_extrinsic_fixed_axis() {
-        let rx = |a: f64| Rotation3::from_matrix_unchecked(Matrix3::new(1., 0., 0., 0., a.cos(), -a.sin(), 0., a.sin(), a.cos()));
-        let ry = |a: f64| Rotation3::from_matrix_unchecked(Matrix3::new(a.cos(), 0., a.sin(), 0., 1., 0., -a.sin(), 0., a.cos()));
-        let rz = |a: f64| Rotation3::from_matrix_unchecked(Matrix3::new(a.cos(), -a.sin(), 0., a.sin(), a.cos(), 0., 0., 0., 1.));
-        for (r, p, y) in [(0.3, -1.1529, -2.0944), (1.0, 0.5, -0.25), (-0.05236, 0.0, 0.0), (2.5, -1.4, 3.0)] {
+        let rx = |a: f64| {
+            Rotation3::from_matrix_unchecked(Matrix3::new(1., 0., 0., 0., a.cos(), -a.sin(), 0., a.sin(), a.cos()))
+        };
+        let ry = |a: f64| {
+            Rotation3::from_matrix_unchecked(Matrix3::new(a.cos(), 0., a.sin(), 0., 1., 0., -a.sin(), 0., a.cos()))
+        };
+        let rz = |a: f64| {
+            Rotation3::from_matrix_unchecked(Matrix3::new(a.cos(), -a.sin(), 0., a.sin(), a.cos(), 0., 0., 0., 1.))
+        };
+        for (r, p, y) in [
+            (0.3, -1.1529, -2.0944),
+            (1.0, 0.5, -0.25),
+            (-0.05236, 0.0, 0.0),
+            (2.5, -1.4, 3.0),
+        ] {
             let q = rpy_to_rotation(&Vector3::new(r, p, y));
             let expected = rz(y) * ry(p) * rx(r);
-            assert!((q.to_rotation_matrix().matrix() - expected.matrix()).norm() < 1e-14, "rpy ({r}, {p}, {y})");
+            assert!(
+                (q.to_rotation_matrix().matrix() - expected.matrix()).norm() < 1e-14,
+                "rpy ({r}, {p}, {y})"
+            );
         }
         // Roll about x first, then yaw about the *fixed* z: z ↦ −y ↦ x. (Intrinsic x-then-z would give −y.)
-        let q = rpy_to_rotation(&Vector3::new(std::f64::consts::FRAC_PI_2, 0.0, std::f64::consts::FRAC_PI_2));
+        let q = rpy_to_rotation(&Vector3::new(
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        ));
         assert!((q * Vector3::z() - Vector3::x()).norm() < 1e-15);
     }
 
@@ -1236,7 +1517,11 @@ mod tests {
     fn hand_fk_base_pose_is_wrist_position_plus_root_and_intrinsic_xyz() {
         let hand = builtin();
         let root = Isometry3::translation(0.0, 0.0, 0.6);
-        for wrist in [[0.1, -0.2, 0.3, 0.4, -0.5, 0.6], [-0.03, 0.0, 0.25, -2.9, 1.3, 3.1], [0.0; 6]] {
+        for wrist in [
+            [0.1, -0.2, 0.3, 0.4, -0.5, 0.6],
+            [-0.03, 0.0, 0.25, -2.9, 1.3, 3.1],
+            [0.0; 6],
+        ] {
             let mut q = [0.0; NUM_JOINTS];
             q[..6].copy_from_slice(&wrist);
             q[6..].iter_mut().enumerate().for_each(|(k, v)| *v = 0.05 * k as f64); // fingers don't move the base
@@ -1246,7 +1531,10 @@ mod tests {
             let r = Rotation3::from_axis_angle(&Vector3::x_axis(), roll)
                 * Rotation3::from_axis_angle(&Vector3::y_axis(), pitch)
                 * Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
-            assert!((base.rotation.to_rotation_matrix().matrix() - r.matrix()).norm() < 1e-14, "{wrist:?}");
+            assert!(
+                (base.rotation.to_rotation_matrix().matrix() - r.matrix()).norm() < 1e-14,
+                "{wrist:?}"
+            );
         }
     }
 
@@ -1256,10 +1544,30 @@ mod tests {
         // Expected poses composed independently (numpy + scipy `from_euler('xyz')`, i.e. extrinsic rpy) from
         // the URDF origins, with the base link at the identity; quaternions are xyzw.
         let cases: [FkCase; 4] = [
-            ("rh_index_distal", [(6, 0.0), (7, 0.0), (0, 0.0)], [-0.0027758, 0.026106808876, 0.135353806476], [-0.026177009507, 0.0, 0.0, 0.999657323373]),
-            ("rh_thumb_distal", [(14, 0.0), (15, 0.0), (16, 0.0)], [0.037638443098, 0.068233943917, 0.049767608214], [0.472028720759, 0.27252436779, 0.726079201948, -0.419199652001]),
-            ("rh_index_distal", [(6, 0.5), (7, 0.445), (0, 0.0)], [0.015426047769, 0.026003927266, 0.13339071302], [-0.023308880633, 0.454957831651, -0.011913517969, 0.890128156836]),
-            ("rh_thumb_distal", [(14, 0.7), (15, 0.3), (16, 0.558)], [0.052897355019, 0.037951858508, 0.060591400791], [0.144708125434, 0.02537622258, 0.97428198169, -0.17085147326]),
+            (
+                "rh_index_distal",
+                [(6, 0.0), (7, 0.0), (0, 0.0)],
+                [-0.0027758, 0.026106808876, 0.135353806476],
+                [-0.026177009507, 0.0, 0.0, 0.999657323373],
+            ),
+            (
+                "rh_thumb_distal",
+                [(14, 0.0), (15, 0.0), (16, 0.0)],
+                [0.037638443098, 0.068233943917, 0.049767608214],
+                [0.472028720759, 0.27252436779, 0.726079201948, -0.419199652001],
+            ),
+            (
+                "rh_index_distal",
+                [(6, 0.5), (7, 0.445), (0, 0.0)],
+                [0.015426047769, 0.026003927266, 0.13339071302],
+                [-0.023308880633, 0.454957831651, -0.011913517969, 0.890128156836],
+            ),
+            (
+                "rh_thumb_distal",
+                [(14, 0.7), (15, 0.3), (16, 0.558)],
+                [0.052897355019, 0.037951858508, 0.060591400791],
+                [0.144708125434, 0.02537622258, 0.97428198169, -0.17085147326],
+            ),
         ];
         for (link, dofs, pos, quat) in cases {
             let mut q = [0.0; NUM_JOINTS];
@@ -1267,7 +1575,11 @@ mod tests {
                 q[i] = v;
             }
             let pose = hand.link_poses(&q, Isometry3::identity())[hand.link_index(link).unwrap()];
-            assert!((pose.translation.vector - Vector3::from(pos)).norm() < 1e-11, "{link} {dofs:?}: {}", pose.translation.vector);
+            assert!(
+                (pose.translation.vector - Vector3::from(pos)).norm() < 1e-11,
+                "{link} {dofs:?}: {}",
+                pose.translation.vector
+            );
             let expected = UnitQuaternion::from_quaternion(Quaternion::new(quat[3], quat[0], quat[1], quat[2]));
             assert!(pose.rotation.angle_to(&expected) < 1e-10, "{link} {dofs:?}");
         }
@@ -1297,6 +1609,7 @@ mod tests {
             wrist_offset: Vector3::new(0.0, 0.0, 0.6025),
             link_linear_damping: 50.0,
             link_angular_damping: 1.0,
+            wrist_angle_limits: false,
         };
         let description = hand.describe(&context);
         let v = serde_json::to_value(&description).unwrap();
@@ -1305,7 +1618,18 @@ mod tests {
             k.sort();
             k
         };
-        assert_eq!(keys(&v), ["joints", "link_angular_damping", "link_linear_damping", "links", "root_pos", "source", "wrist_offset"]);
+        assert_eq!(
+            keys(&v),
+            [
+                "joints",
+                "link_angular_damping",
+                "link_linear_damping",
+                "links",
+                "root_pos",
+                "source",
+                "wrist_offset"
+            ]
+        );
         assert_eq!(v["root_pos"], serde_json::json!([0.0, 0.0, 0.6]));
         assert_eq!(v["wrist_offset"], serde_json::json!([0.0, 0.0, 0.6025]));
         assert_eq!(v["links"].as_array().unwrap().len(), 18);
@@ -1326,10 +1650,34 @@ mod tests {
         assert_eq!(joints.len(), 17);
         assert_eq!(
             keys(&joints[0]),
-            ["armature", "axis", "child", "command", "damping", "kind", "lower", "max_force", "name", "parent", "pos", "quat_xyzw", "stiffness", "upper"]
+            [
+                "armature",
+                "axis",
+                "child",
+                "command",
+                "damping",
+                "kind",
+                "limited",
+                "lower",
+                "max_force",
+                "name",
+                "parent",
+                "pos",
+                "quat_xyzw",
+                "stiffness",
+                "upper"
+            ]
         );
         assert_eq!(joints[0]["kind"], "prismatic");
         assert_eq!(joints[3]["kind"], "revolute");
+        // Wrist limits are not enforced without the quirk; finger limits always are.
+        assert!((0..6).all(|i| joints[i]["limited"] == false) && (6..17).all(|i| joints[i]["limited"] == true));
+        let quirk = hand.describe(&HandContext {
+            wrist_angle_limits: true,
+            ..context.clone()
+        });
+        let limited: Vec<bool> = quirk.joints.iter().map(|j| j.limited).collect();
+        assert_eq!(&limited[..6], [false, false, false, true, true, true]);
         assert_eq!(joints[6]["name"], "rh_index_mcp_pitch");
         assert_eq!(joints[6]["command"], serde_json::json!({"action": 8}));
         assert_eq!(joints[7]["command"], serde_json::json!({"coupled": 6, "ratio": 0.89}));
@@ -1337,16 +1685,30 @@ mod tests {
         assert_eq!(joints[0]["stiffness"], 40000.0);
         assert_eq!(joints[16]["max_force"], 500.0);
         // The index mcp origin rotation is rpy (−0.05236, 0, 0): a rotation about x, xyzw with w last.
-        let q = joints[6]["quat_xyzw"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<_>>();
-        assert!((q[0] + (0.05236f64 / 2.0).sin()).abs() < 1e-15 && q[1] == 0.0 && q[2] == 0.0 && (q[3] - (0.05236f64 / 2.0).cos()).abs() < 1e-15);
+        let q = joints[6]["quat_xyzw"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect::<Vec<_>>();
+        assert!(
+            (q[0] + (0.05236f64 / 2.0).sin()).abs() < 1e-15
+                && q[1] == 0.0
+                && q[2] == 0.0
+                && (q[3] - (0.05236f64 / 2.0).cos()).abs() < 1e-15
+        );
         // Round trip through JSON (serde_json's default float parsing may differ in the last bit).
         let back: HandDescription = serde_json::from_str(&serde_json::to_string(&description).unwrap()).unwrap();
         fn close(a: &serde_json::Value, b: &serde_json::Value) -> bool {
             use serde_json::Value::*;
             match (a, b) {
-                (Number(x), Number(y)) => (x.as_f64().unwrap() - y.as_f64().unwrap()).abs() <= 1e-15 * x.as_f64().unwrap().abs().max(1.0),
+                (Number(x), Number(y)) => {
+                    (x.as_f64().unwrap() - y.as_f64().unwrap()).abs() <= 1e-15 * x.as_f64().unwrap().abs().max(1.0)
+                }
                 (Array(x), Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(p, q)| close(p, q)),
-                (Object(x), Object(y)) => x.len() == y.len() && x.iter().all(|(k, p)| y.get(k).is_some_and(|q| close(p, q))),
+                (Object(x), Object(y)) => {
+                    x.len() == y.len() && x.iter().all(|(k, p)| y.get(k).is_some_and(|q| close(p, q)))
+                }
                 _ => a == b,
             }
         }
@@ -1356,8 +1718,12 @@ mod tests {
     #[test]
     fn hand_missing_palm_mesh_falls_back_to_the_approximation() {
         let urdf = variant("palm", true, |t| {
-            t.replacen(r#"<geometry><box size="#, r#"<geometry><mesh filename="meshes/hand_base_link.STL"/></geometry><!-- <box size="#, 1)
-                .replacen("/></geometry>\n    </collision>", "/> -->\n    </collision>", 1)
+            t.replacen(
+                r#"<geometry><box size="#,
+                r#"<geometry><mesh filename="meshes/hand_base_link.STL"/></geometry><!-- <box size="#,
+                1,
+            )
+            .replacen("/></geometry>\n    </collision>", "/> -->\n    </collision>", 1)
         });
         let hand = HandModel::from_urdf(&urdf, &HandOptions::default()).unwrap();
         assert!(hand.palm_approximated);
@@ -1366,45 +1732,158 @@ mod tests {
 
     #[test]
     fn hand_missing_finger_mesh_is_an_error_naming_file_and_link() {
-        let urdf = variant("nomesh", false, |t| t.replace("<robot name", "<!-- meshes not copied -->\n<robot name"));
+        let urdf = variant("nomesh", false, |t| {
+            t.replace("<robot name", "<!-- meshes not copied -->\n<robot name")
+        });
         let err = HandModel::from_urdf(&urdf, &HandOptions::default()).unwrap_err();
         let msg = err.to_string();
         assert!(matches!(err, Error::Io { .. }), "{msg}");
-        assert!(msg.contains("meshes/index_proximal.obj") && msg.contains("link 'rh_index_proximal'") && msg.contains("not found"), "{msg}");
+        assert!(
+            msg.contains("meshes/index_proximal.obj")
+                && msg.contains("link 'rh_index_proximal'")
+                && msg.contains("not found"),
+            "{msg}"
+        );
         assert!(msg.contains(&urdf.display().to_string()), "{msg}");
     }
 
     #[test]
     fn hand_malformed_urdfs_are_errors_naming_file_and_element() {
         let cases: Vec<BadUrdf> = vec![
-            ("xml", Box::new(|t| t.replacen("</robot>", "</robo>", 1)), &["malformed XML"]),
-            ("missing-joint", Box::new(|t| t.replacen(r#"<joint name="rh_thumb_cmc_pitch""#, r#"<joint name="rh_thumb_cmc_pitch2""#, 1)),
-                &["missing <joint name=\"rh_thumb_cmc_pitch\">", "command slot 7"]),
-            ("no-mimic", Box::new(|t| t.replacen(r#"<mimic joint="rh_index_mcp_pitch" multiplier="0.89" offset="0.0"/>"#, "", 1)),
-                &["joint 'rh_index_dip'", "nor a <mimic> joint"]),
-            ("extra-joint", Box::new(|t| t.replacen("</robot>", concat!(
+            (
+                "xml",
+                Box::new(|t| t.replacen("</robot>", "</robo>", 1)),
+                &["malformed XML"],
+            ),
+            (
+                "missing-joint",
+                Box::new(|t| {
+                    t.replacen(
+                        r#"<joint name="rh_thumb_cmc_pitch""#,
+                        r#"<joint name="rh_thumb_cmc_pitch2""#,
+                        1,
+                    )
+                }),
+                &["missing <joint name=\"rh_thumb_cmc_pitch\">", "command slot 7"],
+            ),
+            (
+                "no-mimic",
+                Box::new(|t| {
+                    t.replacen(
+                        r#"<mimic joint="rh_index_mcp_pitch" multiplier="0.89" offset="0.0"/>"#,
+                        "",
+                        1,
+                    )
+                }),
+                &["joint 'rh_index_dip'", "nor a <mimic> joint"],
+            ),
+            (
+                "extra-joint",
+                Box::new(|t| {
+                    t.replacen("</robot>", concat!(
                 r#"<link name="extra"><inertial><mass value="0.001"/><inertia ixx="1e-9" iyy="1e-9" izz="1e-9"/></inertial></link>"#,
                 r#"<joint name="extra_joint" type="revolute"><parent link="rh_index_distal"/><child link="extra"/><limit lower="0" upper="1"/>"#,
-                r#"<mimic joint="rh_index_mcp_pitch" multiplier="0.5"/></joint></robot>"#), 1)),
-                &["expected 17 joints", "found 18"]),
-            ("origin", Box::new(|t| t.replacen(r#"<origin xyz="0.0024758 0.02419 0.098779""#, r#"<origin xyz="0.0024758 0.02419""#, 1)),
-                &["joint 'rh_index_mcp_pitch' <origin>", "xyz=\"0.0024758 0.02419\"", "3 finite numbers"]),
-            ("mass", Box::new(|t| t.replacen(r#"<mass value="0.06740077960995"/>"#, r#"<mass value="heavy"/>"#, 1)),
-                &["link 'rh_hand_base_link' <inertial> <mass>", "value=\"heavy\""]),
-            ("offset", Box::new(|t| t.replacen(r#"multiplier="1.86" offset="0.0""#, r#"multiplier="1.86" offset="0.1""#, 1)),
-                &["joint 'rh_thumb_ip' <mimic>", "offset"]),
-            ("type", Box::new(|t| t.replacen(r#"<joint name="rh_index_dip" type="revolute""#, r#"<joint name="rh_index_dip" type="continuous""#, 1)),
-                &["joint 'rh_index_dip'", "type=\"continuous\""]),
-            ("limit", Box::new(|t| t.replacen(r#"<limit lower="0.0" upper="1.43""#, r#"<limit lower="2.0" upper="1.43""#, 1)),
-                &["<limit>", "lower 2 > upper 1.43"]),
-            ("parent", Box::new(|t| t.replacen(r#"<parent link="rh_ring_proximal"/>"#, r#"<parent link="rh_ring_proximall"/>"#, 1)),
-                &["joint 'rh_ring_dip'", "<parent link=\"rh_ring_proximall\"> names no <link>"]),
-            ("wrist-kind", Box::new(|t| t.replacen(r#"<joint name="virtual_joint_y" type="prismatic""#, r#"<joint name="virtual_joint_y" type="revolute""#, 1)),
-                &["virtual wrist chain", "'virtual_joint_y'"]),
-            ("inertial", Box::new(|t| t.replacen("<inertial>", "<inertia_missing>", 1).replacen("</inertial>", "</inertia_missing>", 1)),
-                &["link 'right_hand_base'", "missing <inertial>"]),
-            ("inertia", Box::new(|t| t.replacen(r#"ixx="0.0001" ixy="0.0" ixz="0.0" iyy="0.0001""#, r#"ixx="0.0003" ixy="0.0" ixz="0.0" iyy="0.0001""#, 1)),
-                &["link 'right_hand_base' <inertial> <inertia>", "not a physical inertia"]),
+                r#"<mimic joint="rh_index_mcp_pitch" multiplier="0.5"/></joint></robot>"#), 1)
+                }),
+                &["expected 17 joints", "found 18"],
+            ),
+            (
+                "origin",
+                Box::new(|t| {
+                    t.replacen(
+                        r#"<origin xyz="0.0024758 0.02419 0.098779""#,
+                        r#"<origin xyz="0.0024758 0.02419""#,
+                        1,
+                    )
+                }),
+                &[
+                    "joint 'rh_index_mcp_pitch' <origin>",
+                    "xyz=\"0.0024758 0.02419\"",
+                    "3 finite numbers",
+                ],
+            ),
+            (
+                "mass",
+                Box::new(|t| t.replacen(r#"<mass value="0.06740077960995"/>"#, r#"<mass value="heavy"/>"#, 1)),
+                &["link 'rh_hand_base_link' <inertial> <mass>", "value=\"heavy\""],
+            ),
+            (
+                "offset",
+                Box::new(|t| {
+                    t.replacen(
+                        r#"multiplier="1.86" offset="0.0""#,
+                        r#"multiplier="1.86" offset="0.1""#,
+                        1,
+                    )
+                }),
+                &["joint 'rh_thumb_ip' <mimic>", "offset"],
+            ),
+            (
+                "type",
+                Box::new(|t| {
+                    t.replacen(
+                        r#"<joint name="rh_index_dip" type="revolute""#,
+                        r#"<joint name="rh_index_dip" type="continuous""#,
+                        1,
+                    )
+                }),
+                &["joint 'rh_index_dip'", "type=\"continuous\""],
+            ),
+            (
+                "limit",
+                Box::new(|t| {
+                    t.replacen(
+                        r#"<limit lower="0.0" upper="1.43""#,
+                        r#"<limit lower="2.0" upper="1.43""#,
+                        1,
+                    )
+                }),
+                &["<limit>", "lower 2 > upper 1.43"],
+            ),
+            (
+                "parent",
+                Box::new(|t| {
+                    t.replacen(
+                        r#"<parent link="rh_ring_proximal"/>"#,
+                        r#"<parent link="rh_ring_proximall"/>"#,
+                        1,
+                    )
+                }),
+                &[
+                    "joint 'rh_ring_dip'",
+                    "<parent link=\"rh_ring_proximall\"> names no <link>",
+                ],
+            ),
+            (
+                "wrist-kind",
+                Box::new(|t| {
+                    t.replacen(
+                        r#"<joint name="virtual_joint_y" type="prismatic""#,
+                        r#"<joint name="virtual_joint_y" type="revolute""#,
+                        1,
+                    )
+                }),
+                &["virtual wrist chain", "'virtual_joint_y'"],
+            ),
+            (
+                "inertial",
+                Box::new(|t| {
+                    t.replacen("<inertial>", "<inertia_missing>", 1)
+                        .replacen("</inertial>", "</inertia_missing>", 1)
+                }),
+                &["link 'right_hand_base'", "missing <inertial>"],
+            ),
+            (
+                "inertia",
+                Box::new(|t| {
+                    t.replacen(
+                        r#"ixx="0.0001" ixy="0.0" ixz="0.0" iyy="0.0001""#,
+                        r#"ixx="0.0003" ixy="0.0" ixz="0.0" iyy="0.0001""#,
+                        1,
+                    )
+                }),
+                &["link 'right_hand_base' <inertial> <inertia>", "not a physical inertia"],
+            ),
         ];
         for (tag, edit, needles) in cases {
             let urdf = variant(tag, true, |t| edit(t));
@@ -1415,7 +1894,10 @@ mod tests {
             }
         }
         let msg = load_err(Path::new("/nonexistent/hand.urdf"));
-        assert!(msg.contains("/nonexistent/hand.urdf") && msg.contains("cannot read"), "{msg}");
+        assert!(
+            msg.contains("/nonexistent/hand.urdf") && msg.contains("cannot read"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -1425,14 +1907,26 @@ mod tests {
         let mut chained = hand.clone();
         chained.joints[7].command = JointCommand::Coupled { joint: 9, ratio: 0.5 }; // 9 = rh_middle_dip, itself coupled
         let msg = chained.validate().unwrap_err().to_string();
-        assert!(msg.starts_with("joints[7] (rh_index_dip)") && msg.contains("Action"), "{msg}");
+        assert!(
+            msg.starts_with("joints[7] (rh_index_dip)") && msg.contains("Action"),
+            "{msg}"
+        );
         let mut twice = hand.clone();
         twice.joints[8].command = JointCommand::Action(8);
         let msg = twice.validate().unwrap_err().to_string();
-        assert!(msg.starts_with("joints[8] (rh_middle_mcp_pitch)") && msg.contains("slot 8"), "{msg}");
+        assert!(
+            msg.starts_with("joints[8] (rh_middle_mcp_pitch)") && msg.contains("slot 8"),
+            "{msg}"
+        );
         let mut reordered = hand.clone();
         reordered.joints.swap(7, 8);
-        assert!(reordered.validate().unwrap_err().to_string().contains("child link i + 1"));
+        assert!(
+            reordered
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("child link i + 1")
+        );
         let mut short = hand;
         short.joints.pop();
         assert!(short.validate().unwrap_err().to_string().starts_with("joints:"));
@@ -1441,17 +1935,53 @@ mod tests {
     #[test]
     fn hand_options_are_validated() {
         let bad = [
-            (HandOptions { hull_budget: 3, ..Default::default() }, "hull_budget"),
-            (HandOptions { wrist_drive: Drive { stiffness: -1.0, ..Drive::CHALLENGE_WRIST }, ..Default::default() }, "wrist_drive.stiffness"),
-            (HandOptions { finger_drive: Drive { armature: f64::NAN, ..Drive::CHALLENGE_FINGER }, ..Default::default() }, "finger_drive.armature"),
-            (HandOptions { massless_link_mass: 0.0, ..Default::default() }, "massless_link_mass"),
+            (
+                HandOptions {
+                    hull_budget: 3,
+                    ..Default::default()
+                },
+                "hull_budget",
+            ),
+            (
+                HandOptions {
+                    wrist_drive: Drive {
+                        stiffness: -1.0,
+                        ..Drive::CHALLENGE_WRIST
+                    },
+                    ..Default::default()
+                },
+                "wrist_drive.stiffness",
+            ),
+            (
+                HandOptions {
+                    finger_drive: Drive {
+                        armature: f64::NAN,
+                        ..Drive::CHALLENGE_FINGER
+                    },
+                    ..Default::default()
+                },
+                "finger_drive.armature",
+            ),
+            (
+                HandOptions {
+                    massless_link_mass: 0.0,
+                    ..Default::default()
+                },
+                "massless_link_mass",
+            ),
         ];
         for (options, field) in bad {
             let msg = HandModel::from_urdf(builtin_urdf(), &options).unwrap_err().to_string();
             assert!(msg.starts_with(&format!("{field}:")), "{msg}");
         }
-        let json: HandOptions = serde_json::from_str(r#"{"hull_budget": 16, "finger_drive": {"stiffness": 1, "damping": 2, "max_force": 3, "armature": 0.001}}"#).unwrap();
-        assert_eq!((json.hull_budget, json.finger_drive.armature, json.wrist_drive), (16, 0.001, Drive::CHALLENGE_WRIST));
+        let json: HandOptions = serde_json::from_str(
+            r#"{"hull_budget": 16, "finger_drive": {"stiffness": 1, "damping": 2, "max_force": 3, "armature": 0.001}}"#,
+        )
+        .unwrap();
+        assert_eq!(
+            (json.hull_budget, json.finger_drive.armature, json.wrist_drive),
+            (16, 0.001, Drive::CHALLENGE_WRIST)
+        );
         assert!(serde_json::from_str::<HandOptions>(r#"{"hull_budjet": 16}"#).is_err());
     }
 
@@ -1459,15 +1989,29 @@ mod tests {
     fn hand_options_set_budget_drives_armature_and_virtual_mass() {
         let options = HandOptions {
             hull_budget: 8,
-            wrist_drive: Drive { armature: 0.01, ..Drive::CHALLENGE_WRIST },
-            finger_drive: Drive { armature: 0.001, ..Drive::CHALLENGE_FINGER },
+            wrist_drive: Drive {
+                armature: 0.01,
+                ..Drive::CHALLENGE_WRIST
+            },
+            finger_drive: Drive {
+                armature: 0.001,
+                ..Drive::CHALLENGE_FINGER
+            },
             massless_link_mass: 2e-3,
         };
         let hand = HandModel::from_urdf(builtin_urdf(), &options).unwrap();
         let default = builtin();
         for (l, d) in hand.links.iter().zip(&default.links).skip(7) {
-            let (ColliderShape::ConvexHull { points }, ColliderShape::ConvexHull { points: all }) = (&l.colliders[0].shape, &d.colliders[0].shape) else { unreachable!() };
-            assert!(points.len() <= 8 && points.iter().all(|p| all.contains(p)), "{}", l.name);
+            let (ColliderShape::ConvexHull { points }, ColliderShape::ConvexHull { points: all }) =
+                (&l.colliders[0].shape, &d.colliders[0].shape)
+            else {
+                unreachable!()
+            };
+            assert!(
+                points.len() <= 8 && points.iter().all(|p| all.contains(p)),
+                "{}",
+                l.name
+            );
         }
         assert!(hand.joints[..6].iter().all(|j| j.drive.armature == 0.01));
         assert!(hand.joints[6..].iter().all(|j| j.drive.armature == 0.001));
@@ -1492,7 +2036,9 @@ mod tests {
         let hand = HandModel::from_urdf(&urdf, &HandOptions::default()).unwrap();
         let palm = &hand.links[6];
         assert_eq!(palm.colliders.len(), 2);
-        let ColliderShape::ConvexHull { points } = &palm.colliders[0].shape else { panic!("{:?}", palm.colliders[0].shape) };
+        let ColliderShape::ConvexHull { points } = &palm.colliders[0].shape else {
+            panic!("{:?}", palm.colliders[0].shape)
+        };
         assert_eq!(points.len(), 2 * CYLINDER_SIDES);
         for p in points {
             assert!(((p.x * p.x + p.y * p.y).sqrt() - 0.01).abs() < 1e-15 && (p.z.abs() - 0.02).abs() < 1e-15);
@@ -1501,30 +2047,59 @@ mod tests {
         assert_eq!(palm.colliders[1].pose.translation.vector, Vector3::new(0.0, 0.0, 0.1));
         // Inertia rotated by Rz(90°): I_xx and I_yy swap, I_xy flips sign.
         let base = &builtin().links[6].inertia;
-        assert!((palm.inertia[(0, 0)] - base[(1, 1)]).abs() < 1e-18 && (palm.inertia[(1, 1)] - base[(0, 0)]).abs() < 1e-18);
-        assert!((palm.inertia[(0, 1)] + base[(0, 1)]).abs() < 1e-18 && (palm.inertia[(2, 2)] - base[(2, 2)]).abs() < 1e-18);
+        assert!(
+            (palm.inertia[(0, 0)] - base[(1, 1)]).abs() < 1e-18 && (palm.inertia[(1, 1)] - base[(0, 0)]).abs() < 1e-18
+        );
+        assert!(
+            (palm.inertia[(0, 1)] + base[(0, 1)]).abs() < 1e-18 && (palm.inertia[(2, 2)] - base[(2, 2)]).abs() < 1e-18
+        );
     }
 
     #[test]
     fn hand_palm_box_is_inertia_equivalent() {
-        let Collider { pose, shape: ColliderShape::Cuboid { half_extents } } = palm_approximation() else { unreachable!() };
+        let Collider {
+            pose,
+            shape: ColliderShape::Cuboid { half_extents },
+        } = palm_approximation()
+        else {
+            unreachable!()
+        };
         let size = half_extents * 2.0;
         // 1.87 × 6.09 × 7.47 cm (fidelity-notes.md).
-        assert!((size - Vector3::new(0.0187, 0.0609, 0.0747)).abs().max() < 5e-5, "{size}");
+        assert!(
+            (size - Vector3::new(0.0187, 0.0609, 0.0747)).abs().max() < 5e-5,
+            "{size}"
+        );
         assert_eq!(pose.translation.vector, Vector3::from(PALM_COM));
         // The box's own inertia reproduces the base link's inertia diagonal.
         let (a, b, c) = (size.x, size.y, size.z);
         let inertia = Vector3::new(b * b + c * c, a * a + c * c, a * a + b * b) * (PALM_MASS / 12.0);
         assert!((inertia - Vector3::from(PALM_INERTIA_DIAG)).norm() < 1e-15);
-        assert!(inertia_equivalent_box(1.0, &Vector3::new(1.0, 0.1, 0.1)).unwrap_err().to_string().starts_with("principal_inertia:"));
-        assert!(inertia_equivalent_box(0.0, &Vector3::new(1.0, 1.0, 1.0)).unwrap_err().to_string().starts_with("mass:"));
+        assert!(
+            inertia_equivalent_box(1.0, &Vector3::new(1.0, 0.1, 0.1))
+                .unwrap_err()
+                .to_string()
+                .starts_with("principal_inertia:")
+        );
+        assert!(
+            inertia_equivalent_box(0.0, &Vector3::new(1.0, 1.0, 1.0))
+                .unwrap_err()
+                .to_string()
+                .starts_with("mass:")
+        );
     }
 
     #[test]
     fn hand_mesh_paths_resolve_like_ros() {
         let urdf = Path::new("/data/o6/right/hand.urdf");
-        assert_eq!(resolve_mesh_path(urdf, "meshes/a.STL"), Path::new("/data/o6/right/meshes/a.STL"));
-        assert_eq!(resolve_mesh_path(urdf, "package://linkerhand/meshes/a.STL"), Path::new("/data/o6/right/meshes/a.STL"));
+        assert_eq!(
+            resolve_mesh_path(urdf, "meshes/a.STL"),
+            Path::new("/data/o6/right/meshes/a.STL")
+        );
+        assert_eq!(
+            resolve_mesh_path(urdf, "package://linkerhand/meshes/a.STL"),
+            Path::new("/data/o6/right/meshes/a.STL")
+        );
         assert_eq!(resolve_mesh_path(urdf, "file:///abs/a.obj"), Path::new("/abs/a.obj"));
         assert_eq!(resolve_mesh_path(urdf, "/abs/a.obj"), Path::new("/abs/a.obj"));
     }

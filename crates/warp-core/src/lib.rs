@@ -7,18 +7,18 @@
 
 pub mod error;
 
-pub mod euler;
 pub mod demo;
-pub mod warp;
-pub mod plan;
+pub mod euler;
 pub mod parallel;
+pub mod plan;
+pub mod warp;
 
-pub mod mesh;
-pub mod hand;
-pub mod object;
-pub mod task;
 pub mod friction;
-pub mod scene;
+pub mod hand;
+pub mod mesh;
+pub mod object;
 pub mod rollout;
+pub mod scene;
+pub mod task;
 
 pub use error::{Error, Result};

@@ -58,7 +58,10 @@ pub fn read_points(path: &Path) -> Result<Vec<Point3<f64>>> {
     match ext.as_deref() {
         Some("stl") => read_stl(path),
         Some("obj") => read_obj(path),
-        _ => Err(Error::parse(path, "unsupported mesh format (expected a .stl or .obj file)")),
+        _ => Err(Error::parse(
+            path,
+            "unsupported mesh format (expected a .stl or .obj file)",
+        )),
     }
 }
 
@@ -106,7 +109,10 @@ fn parse_stl(bytes: &[u8], path: &Path) -> Result<Vec<Point3<f64>>> {
     } else {
         return Err(Error::parse(
             path,
-            format!("not an STL file: {} bytes is not 84 + 50·n for a binary STL, and it does not start with \"solid\"", bytes.len()),
+            format!(
+                "not an STL file: {} bytes is not 84 + 50·n for a binary STL, and it does not start with \"solid\"",
+                bytes.len()
+            ),
         ));
     }
     if points.is_empty() {
@@ -131,7 +137,12 @@ fn parse_obj(text: &str, path: &Path) -> Result<Vec<Point3<f64>>> {
             continue;
         }
         let coords: Vec<&str> = tokens.collect();
-        let bad = |why: &str| Error::parse(path, format!("line {}: malformed vertex '{}': {why}", lineno + 1, line.trim()));
+        let bad = |why: &str| {
+            Error::parse(
+                path,
+                format!("line {}: malformed vertex '{}': {why}", lineno + 1, line.trim()),
+            )
+        };
         // `v x y z`, optionally followed by w or by r g b vertex colours: the first three are the position.
         if coords.len() < 3 {
             return Err(bad("expected 3 coordinates"));
@@ -153,7 +164,10 @@ fn parse_obj(text: &str, path: &Path) -> Result<Vec<Point3<f64>>> {
 
 /// Scales points component-wise about the origin (URDF `<mesh scale="sx sy sz">`).
 pub fn scale_points(points: &[Point3<f64>], scale: &Vector3<f64>) -> Vec<Point3<f64>> {
-    points.iter().map(|p| Point3::from(p.coords.component_mul(scale))).collect()
+    points
+        .iter()
+        .map(|p| Point3::from(p.coords.component_mul(scale)))
+        .collect()
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -172,13 +186,21 @@ impl ConvexHull {
     /// The convex hull of `points` (at least 4 finite points spanning a volume), by parry's quickhull.
     pub fn new(points: &[Point3<f64>]) -> Result<Self> {
         if points.len() < MIN_HULL_BUDGET {
-            return Err(Error::arg("points", format!("a convex hull needs at least 4 points, got {}", points.len())));
+            return Err(Error::arg(
+                "points",
+                format!("a convex hull needs at least 4 points, got {}", points.len()),
+            ));
         }
         if let Some(i) = points.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
-            return Err(Error::arg("points", format!("point {i} is not finite: {:?}", points[i])));
+            return Err(Error::arg(
+                "points",
+                format!("point {i} is not finite: {:?}", points[i]),
+            ));
         }
-        let f32_points: Vec<parry3d::math::Vector3> =
-            points.iter().map(|p| parry3d::math::Vector3::new(p.x as f32, p.y as f32, p.z as f32)).collect();
+        let f32_points: Vec<parry3d::math::Vector3> = points
+            .iter()
+            .map(|p| parry3d::math::Vector3::new(p.x as f32, p.y as f32, p.z as f32))
+            .collect();
         // parry reports most failures as errors, but its quickhull has asserted on pathological inputs in
         // the past; this is a boundary to Python, so a panic there must become an error here.
         let hull = std::panic::catch_unwind(|| parry3d::transformation::try_convex_hull(&f32_points))
@@ -188,13 +210,18 @@ impl ConvexHull {
         // Map parry's f32 vertices back to the first input point with the same f32 image.
         let mut first_of: HashMap<[u32; 3], usize> = HashMap::with_capacity(points.len());
         for (i, p) in f32_points.iter().enumerate() {
-            first_of.entry([p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).or_insert(i);
+            first_of
+                .entry([p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+                .or_insert(i);
         }
         let hull_points: Vec<Point3<f64>> = hull_f32
             .iter()
             .map(|v| points[first_of[&[v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]]])
             .collect();
-        let mut hull = ConvexHull { points: hull_points, triangles: tris };
+        let mut hull = ConvexHull {
+            points: hull_points,
+            triangles: tris,
+        };
         hull.orient_outward();
         let diag = hull.diagonal();
         let volume = hull.volume();
@@ -304,7 +331,10 @@ impl ConvexHull {
     /// Largest distance from one of `points` to this hull (0 when all are inside).
     pub fn max_distance_from(&self, points: &[Point3<f64>]) -> f64 {
         let planes = self.planes();
-        points.iter().map(|p| self.distance_with(&planes, p)).fold(0.0, f64::max)
+        points
+            .iter()
+            .map(|p| self.distance_with(&planes, p))
+            .fold(0.0, f64::max)
     }
 
     /// A hull of at most `budget` of this hull's vertices that keeps its shape (see the module docs):
@@ -315,7 +345,10 @@ impl ConvexHull {
     /// takes 0.24 s at budget 48 and 3.2 s at 255 (release build, this 2-core machine).
     pub fn simplified(&self, budget: usize) -> Result<ConvexHull> {
         if budget < MIN_HULL_BUDGET {
-            return Err(Error::arg("budget", format!("a hull vertex budget must be at least {MIN_HULL_BUDGET}, got {budget}")));
+            return Err(Error::arg(
+                "budget",
+                format!("a hull vertex budget must be at least {MIN_HULL_BUDGET}, got {budget}"),
+            ));
         }
         if self.points.len() <= budget {
             return Ok(self.clone());
@@ -335,7 +368,15 @@ impl ConvexHull {
             let planes = sub.planes();
             let farthest = (0..pts.len())
                 .filter(|&i| !is_chosen[i])
-                .map(|i| (i, planes.iter().map(|(n, d)| n.dot(&pts[i].coords) - d).fold(f64::NEG_INFINITY, f64::max)))
+                .map(|i| {
+                    (
+                        i,
+                        planes
+                            .iter()
+                            .map(|(n, d)| n.dot(&pts[i].coords) - d)
+                            .fold(f64::NEG_INFINITY, f64::max),
+                    )
+                })
                 .max_by(|a, b| a.1.total_cmp(&b.1));
             match farthest {
                 Some((i, outside)) if outside > tolerance => {
@@ -407,7 +448,9 @@ pub fn bounding_box(points: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {
 /// farthest from it, the point farthest from their line, the point farthest from their plane.
 fn initial_simplex(pts: &[Point3<f64>]) -> Vec<usize> {
     let argmax = |f: &dyn Fn(&Point3<f64>) -> f64| {
-        (0..pts.len()).max_by(|&i, &j| f(&pts[i]).total_cmp(&f(&pts[j]))).unwrap()
+        (0..pts.len())
+            .max_by(|&i, &j| f(&pts[i]).total_cmp(&f(&pts[j])))
+            .unwrap()
     };
     let i0 = argmax(&|p| -p.x);
     let a = pts[i0];
@@ -459,7 +502,10 @@ fn closest_point_on_triangle(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>, 
     let denom = va + vb + vc;
     if denom == 0.0 || !denom.is_finite() {
         // Degenerate (zero-area) triangle: fall back to the nearest of its edges' endpoints.
-        return *[a, b, c].into_iter().min_by(|x, y| (p - **x).norm().total_cmp(&(p - **y).norm())).unwrap();
+        return *[a, b, c]
+            .into_iter()
+            .min_by(|x, y| (p - **x).norm().total_cmp(&(p - **y).norm()))
+            .unwrap();
     }
     a + ab * (vb / denom) + ac * (vc / denom)
 }
@@ -475,9 +521,9 @@ pub(crate) mod tests {
     /// `None` (with the reason printed) when it is absent, unless `DEXWARP_REQUIRE_DATA` is set: then the
     /// test fails, so CI with the data cannot skip silently.
     pub(crate) fn reference_data(rel: &str) -> Option<PathBuf> {
-        let root = std::env::var_os("DEXWARP_DATA").map(PathBuf::from).unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
-        });
+        let root = std::env::var_os("DEXWARP_DATA")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
         let path = root.join(rel);
         if path.exists() {
             return Some(path);
@@ -492,8 +538,11 @@ pub(crate) mod tests {
     pub(crate) fn scratch_dir(tag: &str) -> PathBuf {
         use std::sync::atomic::{AtomicUsize, Ordering};
         static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let dir = std::env::temp_dir()
-            .join(format!("dexwarp-test-{}-{tag}-{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
+        let dir = std::env::temp_dir().join(format!(
+            "dexwarp-test-{}-{tag}-{}",
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
         std::fs::create_dir_all(&dir).unwrap();
         dir
     }
@@ -550,13 +599,25 @@ pub(crate) mod tests {
         let text = "# comment\nmtllib x.mtl\no piece\nv 1 2 3\nvn 0 0 1\nvt 0.5 0.5\nv -1.5e-3 2 3 1.0 # w\n\
                     v\t4 5 6 0.1 0.2 0.3\nf 1 2 3\ng g\nusemtl m\n";
         let pts = parse_obj(text, Path::new("a.obj")).unwrap();
-        assert_eq!(pts, vec![Point3::new(1., 2., 3.), Point3::new(-1.5e-3, 2., 3.), Point3::new(4., 5., 6.)]);
+        assert_eq!(
+            pts,
+            vec![
+                Point3::new(1., 2., 3.),
+                Point3::new(-1.5e-3, 2., 3.),
+                Point3::new(4., 5., 6.)
+            ]
+        );
     }
 
     #[test]
     fn mesh_obj_errors_name_file_and_line() {
-        let e = parse_obj("v 1 2 3\nv 1 2\n", Path::new("dir/piece.obj")).unwrap_err().to_string();
-        assert!(e.contains("dir/piece.obj") && e.contains("line 2") && e.contains("3 coordinates"), "{e}");
+        let e = parse_obj("v 1 2 3\nv 1 2\n", Path::new("dir/piece.obj"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("dir/piece.obj") && e.contains("line 2") && e.contains("3 coordinates"),
+            "{e}"
+        );
         let e = parse_obj("v 1 x 3\n", Path::new("p.obj")).unwrap_err().to_string();
         assert!(e.contains("p.obj") && e.contains("line 1") && e.contains("'x'"), "{e}");
         let e = parse_obj("v 1 nan 3\n", Path::new("p.obj")).unwrap_err().to_string();
@@ -564,12 +625,20 @@ pub(crate) mod tests {
         let e = parse_obj("f 1 2 3\n", Path::new("empty.obj")).unwrap_err().to_string();
         assert!(e.contains("empty.obj") && e.contains("no vertices"), "{e}");
         let e = read_obj(Path::new("/nonexistent/x.obj")).unwrap_err();
-        assert!(matches!(e, Error::Io { .. }) && e.to_string().contains("/nonexistent/x.obj"), "{e}");
+        assert!(
+            matches!(e, Error::Io { .. }) && e.to_string().contains("/nonexistent/x.obj"),
+            "{e}"
+        );
     }
 
     #[test]
     fn mesh_stl_binary_ascii_and_solid_header() {
-        let expected = vec![Point3::new(0., 0., 0.), Point3::new(1., 0., 0.), Point3::new(0., 1., 0.), Point3::new(0., 0., 1.)];
+        let expected = vec![
+            Point3::new(0., 0., 0.),
+            Point3::new(1., 0., 0.),
+            Point3::new(0., 1., 0.),
+            Point3::new(0., 0., 1.),
+        ];
         // Binary, deduplicated in first-seen order.
         let pts = parse_stl(&binary_stl(&TETRA, b""), Path::new("t.stl")).unwrap();
         assert_eq!(pts, expected);
@@ -595,13 +664,20 @@ pub(crate) mod tests {
 
     #[test]
     fn mesh_stl_errors_name_the_file() {
-        let e = parse_stl(b"garbage that is no stl", Path::new("m/bad.stl")).unwrap_err().to_string();
+        let e = parse_stl(b"garbage that is no stl", Path::new("m/bad.stl"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("m/bad.stl") && e.contains("not an STL"), "{e}");
         let mut truncated = binary_stl(&TETRA, b"");
         truncated.truncate(truncated.len() - 10);
         let e = parse_stl(&truncated, Path::new("m/trunc.stl")).unwrap_err().to_string();
         assert!(e.contains("m/trunc.stl"), "{e}");
-        let e = parse_stl(b"solid x\nfacet normal 0 0 0\nouter loop\nvertex 1 2\n", Path::new("m/a.stl")).unwrap_err().to_string();
+        let e = parse_stl(
+            b"solid x\nfacet normal 0 0 0\nouter loop\nvertex 1 2\n",
+            Path::new("m/a.stl"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("m/a.stl") && e.contains("ASCII"), "{e}");
         let e = read_points(Path::new("m/shape.ply")).unwrap_err().to_string();
         assert!(e.contains("m/shape.ply") && e.contains("unsupported"), "{e}");
@@ -620,7 +696,11 @@ pub(crate) mod tests {
     #[test]
     fn mesh_hull_of_cube_with_interior_points() {
         let mut pts = cube_corners(-1., 2.);
-        pts.extend([Point3::new(0., 0., 0.), Point3::new(1., 1.5, -0.5), Point3::new(0.5, 0.5, 0.5)]);
+        pts.extend([
+            Point3::new(0., 0., 0.),
+            Point3::new(1., 1.5, -0.5),
+            Point3::new(0.5, 0.5, 0.5),
+        ]);
         let hull = ConvexHull::new(&pts).unwrap();
         assert_eq!(hull.points().len(), 8);
         assert!(hull.points().iter().all(|p| cube_corners(-1., 2.).contains(p)));
@@ -638,7 +718,9 @@ pub(crate) mod tests {
     fn mesh_hull_rejects_bad_point_sets() {
         let e = ConvexHull::new(&cube_corners(0., 1.)[..3]).unwrap_err().to_string();
         assert!(e.starts_with("points:") && e.contains("at least 4"), "{e}");
-        let flat: Vec<_> = (0..20).map(|i| Point3::new(i as f64 % 5.0, (i / 5) as f64, 0.0)).collect();
+        let flat: Vec<_> = (0..20)
+            .map(|i| Point3::new(i as f64 % 5.0, (i / 5) as f64, 0.0))
+            .collect();
         let e = ConvexHull::new(&flat).unwrap_err().to_string();
         assert!(e.starts_with("points:") && e.contains("no volume"), "{e}");
         let mut nan = cube_corners(0., 1.);
@@ -662,7 +744,10 @@ pub(crate) mod tests {
         assert!((com.coords - centre).norm() < 1e-12);
         let diag = Matrix3::from_diagonal(&Vector3::new(b * b + c * c, a * a + c * c, a * a + b * b)) * (mass / 12.0);
         let expected = rot.matrix() * diag * rot.matrix().transpose();
-        assert!((inertia - expected).norm() < 1e-12 * expected.norm(), "{inertia} vs {expected}");
+        assert!(
+            (inertia - expected).norm() < 1e-12 * expected.norm(),
+            "{inertia} vs {expected}"
+        );
     }
 
     #[test]
@@ -677,15 +762,30 @@ pub(crate) mod tests {
         assert!((com.coords - centre).norm() < 1e-5 * r);
         let i_sphere = 0.4 * mass * r * r;
         for k in 0..3 {
-            assert!((inertia[(k, k)] / i_sphere - 1.0).abs() < 5e-3, "I[{k}{k}] {} vs {i_sphere}", inertia[(k, k)]);
+            assert!(
+                (inertia[(k, k)] / i_sphere - 1.0).abs() < 5e-3,
+                "I[{k}{k}] {} vs {i_sphere}",
+                inertia[(k, k)]
+            );
         }
         assert!((inertia - Matrix3::from_diagonal(&inertia.diagonal())).norm() < 1e-3 * i_sphere);
 
         // Independent implementation: parry's trimesh mass properties on the same hull (f32).
-        let hull = ConvexHull::new(&fibonacci_sphere(300, 1.0).iter().map(|p| Point3::new(p.x * 0.02, p.y * 0.05, p.z * 0.03 + 0.01)).collect::<Vec<_>>()).unwrap();
+        let hull = ConvexHull::new(
+            &fibonacci_sphere(300, 1.0)
+                .iter()
+                .map(|p| Point3::new(p.x * 0.02, p.y * 0.05, p.z * 0.03 + 0.01))
+                .collect::<Vec<_>>(),
+        )
+        .unwrap();
         let (m, com, inertia) = hull.mass_properties(rho).unwrap();
-        let verts: Vec<_> = hull.points().iter().map(|p| parry3d::math::Vector3::new(p.x as f32, p.y as f32, p.z as f32)).collect();
-        let parry = parry3d::mass_properties::MassProperties::from_convex_polyhedron(rho as f32, &verts, hull.triangles());
+        let verts: Vec<_> = hull
+            .points()
+            .iter()
+            .map(|p| parry3d::math::Vector3::new(p.x as f32, p.y as f32, p.z as f32))
+            .collect();
+        let parry =
+            parry3d::mass_properties::MassProperties::from_convex_polyhedron(rho as f32, &verts, hull.triangles());
         assert!((parry.mass() as f64 / m - 1.0).abs() < 1e-4, "{} vs {m}", parry.mass());
         let pc = parry.local_com;
         assert!((Vector3::new(pc.x as f64, pc.y as f64, pc.z as f64) - com.coords).norm() < 1e-6);
@@ -697,7 +797,9 @@ pub(crate) mod tests {
     #[test]
     fn mesh_mass_properties_reject_bad_density() {
         for d in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-            let e = convex_mass_properties(&cube_corners(0., 1.), d).unwrap_err().to_string();
+            let e = convex_mass_properties(&cube_corners(0., 1.), d)
+                .unwrap_err()
+                .to_string();
             assert!(e.starts_with("density:"), "{e}");
         }
     }
@@ -728,7 +830,11 @@ pub(crate) mod tests {
         let mut pts = cube_corners(0.0, 1.0);
         for i in 0..30 {
             let t = i as f64 / 29.0;
-            pts.extend([Point3::new(t, 0.3, 0.0), Point3::new(1.0, t, 0.7), Point3::new(0.2, 1.0, t)]);
+            pts.extend([
+                Point3::new(t, 0.3, 0.0),
+                Point3::new(1.0, t, 0.7),
+                Point3::new(0.2, 1.0, t),
+            ]);
         }
         let full = ConvexHull::new(&pts).unwrap();
         let s = full.simplified(8).unwrap();
@@ -739,19 +845,32 @@ pub(crate) mod tests {
     /// The simplified-hull numbers for each O6 link mesh (the report's table).
     #[test]
     fn mesh_o6_link_hull_simplification_report() {
-        let Some(dir) = reference_data("linkerhand_o6/right/meshes") else { return };
+        let Some(dir) = reference_data("linkerhand_o6/right/meshes") else {
+            return;
+        };
         let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
         files.sort();
         assert_eq!(files.len(), 11);
-        eprintln!("{:<28} {:>5}  Hausdorff mm (volume kept %) at budget 32 / 48 / 64 / 255", "mesh", "hull");
+        eprintln!(
+            "{:<28} {:>5}  Hausdorff mm (volume kept %) at budget 32 / 48 / 64 / 255",
+            "mesh", "hull"
+        );
         let mut worst = [0.0f64; 4];
         for file in &files {
             let full = ConvexHull::new(&read_points(file).unwrap()).unwrap();
-            let mut row = format!("{:<28} {:>5}", file.file_name().unwrap().to_string_lossy(), full.points().len());
+            let mut row = format!(
+                "{:<28} {:>5}",
+                file.file_name().unwrap().to_string_lossy(),
+                full.points().len()
+            );
             for (k, budget) in [32, 48, 64, 255].into_iter().enumerate() {
                 let s = full.simplified(budget).unwrap();
                 assert!(s.points().len() <= budget);
-                assert!(s.points().iter().all(|p| full.contains(p, full.tolerance()) && full.points().contains(p)));
+                assert!(
+                    s.points()
+                        .iter()
+                        .all(|p| full.contains(p, full.tolerance()) && full.points().contains(p))
+                );
                 let h = hausdorff_distance(&full, &s);
                 worst[k] = worst[k].max(h);
                 row += &format!("  {:.3} ({:.1})", h * 1e3, 100.0 * s.volume() / full.volume());
@@ -760,12 +879,18 @@ pub(crate) mod tests {
         }
         eprintln!("worst Hausdorff mm: {:?}", worst.map(|h| (h * 1e6).round() / 1e3));
         // The documented worst cases (module docs): 1.46 / 0.92 / 0.57 / 0.12 mm.
-        assert!(worst[0] < 1.5e-3 && worst[1] < 0.95e-3 && worst[2] < 0.6e-3 && worst[3] < 0.125e-3, "{worst:?}");
+        assert!(
+            worst[0] < 1.5e-3 && worst[1] < 0.95e-3 && worst[2] < 0.6e-3 && worst[3] < 0.125e-3,
+            "{worst:?}"
+        );
     }
 
     fn cloud() -> impl Strategy<Value = Vec<Point3<f64>>> {
-        prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0), 5..150)
-            .prop_map(|v| v.into_iter().map(|(x, y, z)| Point3::new(x, y * 0.5, z * 2.0)).collect())
+        prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0), 5..150).prop_map(|v| {
+            v.into_iter()
+                .map(|(x, y, z)| Point3::new(x, y * 0.5, z * 2.0))
+                .collect()
+        })
     }
 
     proptest! {

@@ -23,7 +23,11 @@ pub struct UnitMassProperties {
 impl UnitMassProperties {
     /// Mass properties at scale `scale` and density `density`: (mass, com, inertia about the com).
     pub fn scaled(&self, scale: f64, density: f64) -> (f64, Point3<f64>, Matrix3<f64>) {
-        (density * self.volume * scale.powi(3), self.com * scale, self.inertia * (density * scale.powi(5)))
+        (
+            density * self.volume * scale.powi(3),
+            self.com * scale,
+            self.inertia * (density * scale.powi(5)),
+        )
     }
 
     /// The combined properties of several solids (parallel-axis theorem).
@@ -66,7 +70,10 @@ impl ObjectShape {
     /// p ↦ (obj_rotmat · p) · obj_scale).
     pub fn min_z(&self, scale: f64, rotation: &Matrix3<f64>) -> f64 {
         let row = rotation.row(2);
-        self.surface_points.iter().map(|p| row.dot(&p.coords.transpose()) * scale).fold(f64::INFINITY, f64::min)
+        self.surface_points
+            .iter()
+            .map(|p| row.dot(&p.coords.transpose()) * scale)
+            .fold(f64::INFINITY, f64::min)
     }
 }
 
@@ -78,7 +85,10 @@ pub struct ObjectSet {
 }
 
 fn to_parry(points: &[Point3<f64>]) -> Vec<rapier3d::math::Vector> {
-    points.iter().map(|p| rapier3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32)).collect()
+    points
+        .iter()
+        .map(|p| rapier3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32))
+        .collect()
 }
 
 impl ObjectSet {
@@ -103,26 +113,43 @@ impl ObjectSet {
             return Err(Error::arg("name", format!("object '{name}' is already registered")));
         }
         if pieces.is_empty() {
-            return Err(Error::arg("pieces", format!("object '{name}': needs at least one convex piece")));
+            return Err(Error::arg(
+                "pieces",
+                format!("object '{name}': needs at least one convex piece"),
+            ));
         }
         let mut built = Vec::with_capacity(pieces.len());
         for (i, points) in pieces.iter().enumerate() {
-            let piece_err = |msg: String| Error::arg(format!("pieces[{i}]"), format!("object '{name}', piece {i}: {msg}"));
+            let piece_err =
+                |msg: String| Error::arg(format!("pieces[{i}]"), format!("object '{name}', piece {i}: {msg}"));
             let hull = ConvexHull::new(points)
                 .and_then(|h| h.simplified(hull_budget))
                 .map_err(|e| piece_err(e.to_string()))?;
             let (volume, com, inertia) = hull.mass_properties(1.0).map_err(|e| piece_err(e.to_string()))?;
             let shape = ConvexPolyhedron::from_convex_hull(&to_parry(hull.points()))
                 .ok_or_else(|| piece_err("rapier could not build a convex polyhedron from its hull".into()))?;
-            built.push(ObjectPiece { hull, shape, mass: UnitMassProperties { volume, com, inertia } });
+            built.push(ObjectPiece {
+                hull,
+                shape,
+                mass: UnitMassProperties { volume, com, inertia },
+            });
         }
         if surface_points.is_empty() {
-            return Err(Error::arg("surface_points", format!("object '{name}': needs at least one surface sample")));
+            return Err(Error::arg(
+                "surface_points",
+                format!("object '{name}': needs at least one surface sample"),
+            ));
         }
-        if let Some(i) = surface_points.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+        if let Some(i) = surface_points
+            .iter()
+            .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+        {
             return Err(Error::arg(
                 format!("surface_points[{i}]"),
-                format!("object '{name}': surface sample {i} is not finite: {:?}", surface_points[i]),
+                format!(
+                    "object '{name}': surface sample {i} is not finite: {:?}",
+                    surface_points[i]
+                ),
             ));
         }
         let mass = UnitMassProperties::combine(&built.iter().map(|p| p.mass).collect::<Vec<_>>());
@@ -156,9 +183,12 @@ impl ObjectSet {
 
     /// The object with id `id`, or an error naming `arg`.
     pub fn get(&self, id: usize, arg: &str) -> Result<&Arc<ObjectShape>> {
-        self.objects
-            .get(id)
-            .ok_or_else(|| Error::arg(arg, format!("object id {id} is not registered ({} objects)", self.objects.len())))
+        self.objects.get(id).ok_or_else(|| {
+            Error::arg(
+                arg,
+                format!("object id {id} is not registered ({} objects)", self.objects.len()),
+            )
+        })
     }
 }
 
@@ -182,7 +212,14 @@ mod tests {
     fn two_cubes_combine_like_one_box() {
         // Two unit cubes side by side along x = one 2×1×1 box: I = V/12·(b²+c², a²+c², a²+b²).
         let mut set = ObjectSet::new();
-        let id = set.register("bar", &[cube([-0.5, 0.0, 0.0], 0.5), cube([0.5, 0.0, 0.0], 0.5)], &cube([0.0; 3], 0.5), 64).unwrap();
+        let id = set
+            .register(
+                "bar",
+                &[cube([-0.5, 0.0, 0.0], 0.5), cube([0.5, 0.0, 0.0], 0.5)],
+                &cube([0.0; 3], 0.5),
+                64,
+            )
+            .unwrap();
         let o = set.get(id, "object_id").unwrap();
         assert!((o.mass.volume - 2.0).abs() < 1e-12);
         assert!(o.mass.com.coords.norm() < 1e-12);
@@ -209,18 +246,44 @@ mod tests {
     #[test]
     fn errors_name_the_object_and_piece() {
         let mut set = ObjectSet::new();
-        let flat = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0), Point3::new(1.0, 1.0, 0.0)];
-        let e = set.register("mug", &[cube([0.0; 3], 1.0), flat], &cube([0.0; 3], 1.0), 64).unwrap_err().to_string();
-        assert!(e.contains("mug") && e.contains("piece 1") && e.starts_with("pieces[1]"), "{e}");
-        let e = set.register("mug", &[], &cube([0.0; 3], 1.0), 64).unwrap_err().to_string();
+        let flat = vec![
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+            Point3::new(1.0, 1.0, 0.0),
+        ];
+        let e = set
+            .register("mug", &[cube([0.0; 3], 1.0), flat], &cube([0.0; 3], 1.0), 64)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("mug") && e.contains("piece 1") && e.starts_with("pieces[1]"),
+            "{e}"
+        );
+        let e = set
+            .register("mug", &[], &cube([0.0; 3], 1.0), 64)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("mug") && e.contains("at least one"), "{e}");
-        let e = set.register("mug", &[cube([0.0; 3], 1.0)], &[Point3::new(f64::NAN, 0.0, 0.0)], 64).unwrap_err().to_string();
+        let e = set
+            .register("mug", &[cube([0.0; 3], 1.0)], &[Point3::new(f64::NAN, 0.0, 0.0)], 64)
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("surface_points[0]"), "{e}");
-        set.register("mug", &[cube([0.0; 3], 1.0)], &cube([0.0; 3], 1.0), 64).unwrap();
-        let e = set.register("mug", &[cube([0.0; 3], 1.0)], &cube([0.0; 3], 1.0), 64).unwrap_err().to_string();
+        set.register("mug", &[cube([0.0; 3], 1.0)], &cube([0.0; 3], 1.0), 64)
+            .unwrap();
+        let e = set
+            .register("mug", &[cube([0.0; 3], 1.0)], &cube([0.0; 3], 1.0), 64)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("already registered"), "{e}");
         assert_eq!(set.names(), vec!["mug".to_string()]);
-        assert!(set.get(3, "object_id").unwrap_err().to_string().starts_with("object_id"));
+        assert!(
+            set.get(3, "object_id")
+                .unwrap_err()
+                .to_string()
+                .starts_with("object_id")
+        );
     }
 
     #[test]
@@ -240,6 +303,9 @@ mod tests {
         assert!(o.pieces[0].hull.points().len() <= 32);
         assert_eq!(o.pieces[0].shape.points().len(), o.pieces[0].hull.points().len());
         let v = o.mass.volume;
-        assert!(v < 4.0 / 3.0 * std::f64::consts::PI && v > 0.8 * 4.0 / 3.0 * std::f64::consts::PI, "{v}");
+        assert!(
+            v < 4.0 / 3.0 * std::f64::consts::PI && v > 0.8 * 4.0 / 3.0 * std::f64::consts::PI,
+            "{v}"
+        );
     }
 }

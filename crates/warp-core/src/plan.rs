@@ -76,7 +76,11 @@ impl<'d> PlanSpec<'d> {
         let x0 = Vector3::new(reset_command[0], reset_command[1], reset_command[2]);
         let r0 = euler_xyz_to_matrix([reset_command[3], reset_command[4], reset_command[5]]);
         let reach = reach_steps(&x0, &r0, &first.position, &first.rotation);
-        Ok(PlanSpec { warp, reset: *reset_command, reach })
+        Ok(PlanSpec {
+            warp,
+            reset: *reset_command,
+            reach,
+        })
     }
 
     /// L = n + T + settle.
@@ -107,7 +111,11 @@ impl<'d> PlanSpec<'d> {
                 Some(axis) => r0 * Rotation3::from_axis_angle(&axis, s * angle).matrix(),
                 None => r0,
             };
-            let f = TrackFrame { position: x0 + (first.position - x0) * s, rotation, fingers: first.fingers };
+            let f = TrackFrame {
+                position: x0 + (first.position - x0) * s,
+                rotation,
+                fingers: first.fingers,
+            };
             push(emit(&f, &mut previous), &mut last);
         }
         // Reach frame n is the first warped frame itself, exactly; the track then repeats it.
@@ -131,7 +139,10 @@ pub fn plan(demo: &Demo, action: &Command, object_pos: Vector3<f64>, reset_comma
     let spec = PlanSpec::new(demo, action, object_pos, reset_command)?;
     let mut flat = vec![0.0; spec.len() * COMMAND_DIM];
     spec.write(&mut flat);
-    Ok(flat.chunks_exact(COMMAND_DIM).map(|c| c.try_into().expect("chunks of 12")).collect())
+    Ok(flat
+        .chunks_exact(COMMAND_DIM)
+        .map(|c| c.try_into().expect("chunks of 12"))
+        .collect())
 }
 
 /// N plans padded to a common length.
@@ -161,10 +172,16 @@ pub fn plans(
 ) -> Result<PlanBatch> {
     let n = actions.len();
     if object_pos.len() != n {
-        return Err(Error::arg("object_pos", format!("has {} rows but actions has {n}", object_pos.len())));
+        return Err(Error::arg(
+            "object_pos",
+            format!("has {} rows but actions has {n}", object_pos.len()),
+        ));
     }
     if reset_commands.len() != n {
-        return Err(Error::arg("reset_command", format!("has {} rows but actions has {n}", reset_commands.len())));
+        return Err(Error::arg(
+            "reset_command",
+            format!("has {} rows but actions has {n}", reset_commands.len()),
+        ));
     }
     // Validate in order first, so the reported error does not depend on thread scheduling.
     // (Names are formatted only on failure: this loop runs over every row.)
@@ -191,7 +208,11 @@ pub fn plans(
                 .zip(specs.par_iter())
                 .for_each(|(out, spec)| spec.write(out));
         }
-        Ok(PlanBatch { plans: flat, lengths, max_len })
+        Ok(PlanBatch {
+            plans: flat,
+            lengths,
+            max_len,
+        })
     })?
 }
 
@@ -217,8 +238,27 @@ mod tests {
 
     /// A reset pose 15–30 cm from the first frame with an arbitrary orientation, like GraspM3's frame 0.
     fn reset_strategy() -> impl Strategy<Value = Command> {
-        (prop::array::uniform3(-0.2f64..0.2), prop::array::uniform3(-PI..PI), prop::array::uniform6(0.0f64..0.5))
-            .prop_map(|(x, r, q)| [x[0], x[1], x[2] + 0.2, r[0], r[1], r[2], q[0], q[1], q[2], q[3], q[4], q[5]])
+        (
+            prop::array::uniform3(-0.2f64..0.2),
+            prop::array::uniform3(-PI..PI),
+            prop::array::uniform6(0.0f64..0.5),
+        )
+            .prop_map(|(x, r, q)| {
+                [
+                    x[0],
+                    x[1],
+                    x[2] + 0.2,
+                    r[0],
+                    r[1],
+                    r[2],
+                    q[0],
+                    q[1],
+                    q[2],
+                    q[3],
+                    q[4],
+                    q[5],
+                ]
+            })
     }
 
     fn wrist(c: &Command) -> (Vector3<f64>, Matrix3<f64>) {
@@ -243,7 +283,11 @@ mod tests {
         let r = Matrix3::identity();
         let x = Vector3::zeros();
         assert_eq!(reach_steps(&x, &r, &x, &r), 0);
-        assert_eq!(reach_steps(&x, &r, &Vector3::new(0.1, 0.0, 0.0), &r), 10, "exact multiple is not rounded up");
+        assert_eq!(
+            reach_steps(&x, &r, &Vector3::new(0.1, 0.0, 0.0), &r),
+            10,
+            "exact multiple is not rounded up"
+        );
         assert_eq!(reach_steps(&x, &r, &Vector3::new(0.1001, 0.0, 0.0), &r), 11);
         let turned = euler_xyz_to_matrix([0.0, 0.0, 0.75]);
         assert_eq!(reach_steps(&x, &r, &Vector3::new(0.02, 0.0, 0.0), &turned), 8);
@@ -275,7 +319,12 @@ mod tests {
         assert!(err(plans(&demo, &actions[..2], &[o; 2], &[reset; 2], Some(0))).starts_with("num_threads: "));
         let mut bad = [0.0; 12];
         bad[6] = f64::NAN;
-        assert!(plan(&demo, &bad, Vector3::from(o), &reset).unwrap_err().to_string().starts_with("action: element 6"));
+        assert!(
+            plan(&demo, &bad, Vector3::from(o), &reset)
+                .unwrap_err()
+                .to_string()
+                .starts_with("action: element 6")
+        );
         let empty = plans(&demo, &[], &[], &[], Some(1)).unwrap();
         assert_eq!((empty.plans.len(), empty.lengths.len(), empty.max_len), (0, 0, 0));
     }

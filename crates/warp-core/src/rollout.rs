@@ -41,7 +41,7 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::euler::{check_rotation_matrix, quat_to_xyzw};
-use crate::hand::{HandDescription, HandContext, HandModel, NUM_COMMANDS, NUM_JOINTS};
+use crate::hand::{HandContext, HandDescription, HandModel, NUM_COMMANDS, NUM_JOINTS};
 use crate::object::ObjectSet;
 use crate::parallel;
 use crate::scene::{ObjectParams, Scene, SceneSnapshot, SceneTemplate};
@@ -191,7 +191,11 @@ pub struct TraceBatch {
 
 /// Stacks the traces of `results` (module docs of [`TraceBatch`]).
 pub fn stack_traces(results: &[EpisodeResult]) -> TraceBatch {
-    let traced: Vec<(usize, &Trace)> = results.iter().enumerate().filter_map(|(i, r)| r.trace.as_ref().map(|t| (i, t))).collect();
+    let traced: Vec<(usize, &Trace)> = results
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| r.trace.as_ref().map(|t| (i, t)))
+        .collect();
     let steps = traced.iter().map(|(_, t)| t.palm_pose.len()).max().unwrap_or(0);
     fn pad<const W: usize>(rows: &[[f64; W]], steps: usize, out: &mut Vec<f64>) {
         for r in rows {
@@ -199,7 +203,14 @@ pub fn stack_traces(results: &[EpisodeResult]) -> TraceBatch {
         }
         out.extend(std::iter::repeat_n(f64::NAN, (steps - rows.len()) * W));
     }
-    let mut b = TraceBatch { index: Vec::new(), steps, palm_pose: Vec::new(), obj_pose: Vec::new(), joint_pos: Vec::new(), contact: Vec::new() };
+    let mut b = TraceBatch {
+        index: Vec::new(),
+        steps,
+        palm_pose: Vec::new(),
+        obj_pose: Vec::new(),
+        joint_pos: Vec::new(),
+        contact: Vec::new(),
+    };
     for (i, t) in traced {
         b.index.push(i);
         pad(&t.palm_pose, steps, &mut b.palm_pose);
@@ -237,7 +248,10 @@ impl WarmupKey {
         for (b, v) in bits.iter_mut().zip(values) {
             *b = v.to_bits();
         }
-        WarmupKey { object_id: e.object_id, bits }
+        WarmupKey {
+            object_id: e.object_id,
+            bits,
+        }
     }
 }
 
@@ -316,7 +330,10 @@ impl Engine {
         Ok(Engine {
             template: SceneTemplate::new(Arc::new(hand), &config)?,
             objects: ObjectSet::new(),
-            warmups: Mutex::new(WarmupCache { capacity: DEFAULT_WARMUP_CACHE, ..Default::default() }),
+            warmups: Mutex::new(WarmupCache {
+                capacity: DEFAULT_WARMUP_CACHE,
+                ..Default::default()
+            }),
         })
     }
 
@@ -342,7 +359,12 @@ impl Engine {
 
     pub fn warmup_cache_stats(&self) -> WarmupCacheStats {
         let c = self.cache();
-        WarmupCacheStats { capacity: c.capacity, entries: c.entries.len(), hits: c.hits, misses: c.misses }
+        WarmupCacheStats {
+            capacity: c.capacity,
+            entries: c.entries.len(),
+            hits: c.hits,
+            misses: c.misses,
+        }
     }
 
     /// An engine for the hand URDF at `path`, built with `config.hand_model`.
@@ -383,7 +405,13 @@ impl Engine {
     /// to `config.object.hull_budget` (normalised mesh frame, unscaled), so another engine can collide with
     /// the same geometry and sum the same mass properties.
     pub fn object_hulls(&self, id: usize) -> Result<Vec<Vec<nalgebra::Point3<f64>>>> {
-        Ok(self.objects.get(id, "object_id")?.pieces.iter().map(|p| p.hull.points().to_vec()).collect())
+        Ok(self
+            .objects
+            .get(id, "object_id")?
+            .pieces
+            .iter()
+            .map(|p| p.hull.points().to_vec())
+            .collect())
     }
 
     /// The hand exactly as simulated (docs/architecture.md `describe_hand()`).
@@ -395,6 +423,7 @@ impl Engine {
             wrist_offset: s.wrist_offset(),
             link_linear_damping: h.link_linear_damping,
             link_angular_damping: h.link_angular_damping,
+            wrist_angle_limits: self.config().quirks.wrist_angle_limits,
         });
         if !self.config().quirks.drive_effort_limits {
             for j in &mut description.joints {
@@ -414,15 +443,24 @@ impl Engine {
         for (i, e) in episodes.iter().enumerate() {
             self.objects.get(e.object_id, &format!("object_id[{i}]"))?;
             if !(e.scale.is_finite() && e.scale > 0.0) {
-                return Err(Error::arg(format!("scale[{i}]"), format!("must be finite and > 0, got {}", e.scale)));
+                return Err(Error::arg(
+                    format!("scale[{i}]"),
+                    format!("must be finite and > 0, got {}", e.scale),
+                ));
             }
             check_rotation_matrix(&format!("rotation[{i}]"), &e.rotation)?;
             finite(format!("reset_command[{i}]"), &e.reset_command)?;
             if !(e.mass.is_finite() && e.mass > 0.0) {
-                return Err(Error::arg(format!("mass[{i}]"), format!("must be finite and > 0, got {}", e.mass)));
+                return Err(Error::arg(
+                    format!("mass[{i}]"),
+                    format!("must be finite and > 0, got {}", e.mass),
+                ));
             }
             if !(e.friction.is_finite() && e.friction >= 0.0) {
-                return Err(Error::arg(format!("friction[{i}]"), format!("must be finite and ≥ 0, got {}", e.friction)));
+                return Err(Error::arg(
+                    format!("friction[{i}]"),
+                    format!("must be finite and ≥ 0, got {}", e.friction),
+                ));
             }
             if with_plans {
                 for (k, frame) in e.plan.iter().enumerate() {
@@ -448,12 +486,18 @@ impl Engine {
         if !options.record.is_empty() && options.record.len() != episodes.len() {
             return Err(Error::arg(
                 "record",
-                format!("expected one flag per episode ({}), got {}", episodes.len(), options.record.len()),
+                format!(
+                    "expected one flag per episode ({}), got {}",
+                    episodes.len(),
+                    options.record.len()
+                ),
             ));
         }
         let record = |i: usize| options.record.get(i).copied().unwrap_or(false);
         parallel::install(options.num_threads, || {
-            self.run_batch(episodes, false, |i| (episodes[i].plan.len(), record(i), options.early_stop))
+            self.run_batch(episodes, false, |i| {
+                (episodes[i].plan.len(), record(i), options.early_stop)
+            })
         })
     }
 
@@ -462,7 +506,12 @@ impl Engine {
     /// cached), then every episode sharing it from a copy of its world. Only `observe` inserts: it announces
     /// the rollout of the same episodes, while a rollout without it (a replay) would fill the cache with
     /// worlds nobody asks for again.
-    fn run_batch(&self, episodes: &[Episode], insert: bool, how: impl Fn(usize) -> (usize, bool, bool) + Sync) -> Vec<EpisodeResult> {
+    fn run_batch(
+        &self,
+        episodes: &[Episode],
+        insert: bool,
+        how: impl Fn(usize) -> (usize, bool, bool) + Sync,
+    ) -> Vec<EpisodeResult> {
         if self.cache().capacity == 0 {
             return episodes
                 .par_iter()
@@ -497,7 +546,10 @@ impl Engine {
                     .into_par_iter()
                     .map(|i| {
                         let (plan_len, record, early_stop) = how(i);
-                        (i, self.continue_guarded(&warm, &episodes[i], plan_len, record, early_stop))
+                        (
+                            i,
+                            self.continue_guarded(&warm, &episodes[i], plan_len, record, early_stop),
+                        )
                     })
                     .collect::<Vec<_>>()
             })
@@ -506,7 +558,9 @@ impl Engine {
         for (i, r) in done {
             out[i] = Some(r);
         }
-        out.into_iter().map(|r| r.expect("every episode is in one group")).collect()
+        out.into_iter()
+            .map(|r| r.expect("every episode is in one group"))
+            .collect()
     }
 
     /// The warm-up of `key` (= the key of `e`): cached; else, with `simulate`, simulated (and cached
@@ -523,7 +577,9 @@ impl Engine {
             return None;
         }
         let mut result = EpisodeResult::pending();
-        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.warm_up(e, &mut result).map(|s| s.snapshot())));
+        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            self.warm_up(e, &mut result).map(|s| s.snapshot())
+        }));
         let scene = match run {
             Ok(Ok(snapshot)) => Some(snapshot),
             Ok(Err(reason)) => {
@@ -531,7 +587,10 @@ impl Engine {
                 None
             }
             Err(panic) => {
-                result.diverge(format!("panic inside the physics engine: {}", crate::error::panic_message(panic.as_ref())));
+                result.diverge(format!(
+                    "panic inside the physics engine: {}",
+                    crate::error::panic_message(panic.as_ref())
+                ));
                 None
             }
         };
@@ -543,7 +602,14 @@ impl Engine {
     }
 
     /// Episode `e` from its warm-up `warm`, as [`Self::run_guarded`] would have run it from scratch.
-    fn continue_guarded(&self, warm: &Warmed, e: &Episode, plan_len: usize, record: bool, early_stop: bool) -> EpisodeResult {
+    fn continue_guarded(
+        &self,
+        warm: &Warmed,
+        e: &Episode,
+        plan_len: usize,
+        record: bool,
+        early_stop: bool,
+    ) -> EpisodeResult {
         let mut out = warm.result.clone();
         let Some(snapshot) = &warm.scene else { return out };
         guarded(&mut out, |out| {
@@ -579,10 +645,21 @@ impl Engine {
     fn warm_up(&self, e: &Episode, out: &mut EpisodeResult) -> std::result::Result<Scene<'_>, String> {
         let tpl = &self.template;
         let cfg = tpl.config();
-        let shape = self.objects.get(e.object_id, "object_id").map_err(|err| err.to_string())?;
+        let shape = self
+            .objects
+            .get(e.object_id, "object_id")
+            .map_err(|err| err.to_string())?;
         let mut scene = Scene::new(tpl, &tpl.joint_targets(&e.reset_command));
         Self::step(&mut scene, cfg.timing.steps_before_object, out)?;
-        scene.place_object(shape, &e.rotation, &ObjectParams { scale: e.scale, mass: e.mass, friction: e.friction });
+        scene.place_object(
+            shape,
+            &e.rotation,
+            &ObjectParams {
+                scale: e.scale,
+                mass: e.mass,
+                friction: e.friction,
+            },
+        );
         Self::step(&mut scene, cfg.timing.warmup_steps, out)?;
 
         // Control step 0: the observation.
@@ -595,7 +672,15 @@ impl Engine {
 
     /// The rest of the protocol from control step 0 (the scene just after [`Self::warm_up`]), writing into
     /// `out` as it goes (so a divergence keeps what was measured). `Err` = diverged, with the reason.
-    fn play(&self, scene: &mut Scene, e: &Episode, plan_len: usize, record: bool, early_stop: bool, out: &mut EpisodeResult) -> std::result::Result<(), String> {
+    fn play(
+        &self,
+        scene: &mut Scene,
+        e: &Episode,
+        plan_len: usize,
+        record: bool,
+        early_stop: bool,
+        out: &mut EpisodeResult,
+    ) -> std::result::Result<(), String> {
         let tpl = &self.template;
         let cfg = tpl.config();
         let crit = &cfg.criteria;

@@ -41,9 +41,9 @@ use rapier3d::parry::query;
 use rapier3d::parry::shape::SharedShape;
 use rapier3d::prelude::*;
 
-use crate::friction::HandObjectFriction;
 use crate::error::{Error, Result};
-use crate::hand::{self, ColliderShape, HandModel, JointCommand, JointKind, NUM_COMMANDS, NUM_JOINTS, NUM_WRIST_COMMANDS};
+use crate::friction::HandObjectFriction;
+use crate::hand::{self, ColliderShape, HandModel, JointKind, NUM_COMMANDS, NUM_JOINTS};
 use crate::object::ObjectShape;
 use crate::task::{FrictionCombine, FrictionModelChoice, TaskConfig};
 
@@ -70,7 +70,10 @@ pub(crate) fn from_vec(v: Vector) -> Vector3<f64> {
 pub(crate) fn from_pose(p: &Pose) -> Isometry3<f64> {
     let r = p.rotation;
     let q = nalgebra::Quaternion::new(r.w as f64, r.x as f64, r.y as f64, r.z as f64);
-    Isometry3::from_parts(Translation3::from(from_vec(p.translation)), UnitQuaternion::from_quaternion(q))
+    Isometry3::from_parts(
+        Translation3::from(from_vec(p.translation)),
+        UnitQuaternion::from_quaternion(q),
+    )
 }
 
 fn to_mat3(m: &Matrix3<f64>) -> rapier3d::math::Matrix {
@@ -146,7 +149,10 @@ impl SceneTemplate {
     pub fn new(hand: Arc<HandModel>, config: &TaskConfig) -> Result<SceneTemplate> {
         config.validate()?;
         if hand.joints.len() != NUM_JOINTS {
-            return Err(Error::arg("hand", format!("expected {NUM_JOINTS} joints, got {}", hand.joints.len())));
+            return Err(Error::arg(
+                "hand",
+                format!("expected {NUM_JOINTS} joints, got {}", hand.joints.len()),
+            ));
         }
         let palm_link = hand
             .link_index(hand::PALM_LINK)
@@ -159,17 +165,33 @@ impl SceneTemplate {
                     ColliderShape::ConvexHull { points } => {
                         let pts: Vec<Vector> = points.iter().map(|p| to_vec(&p.coords)).collect();
                         SharedShape::convex_hull(&pts).ok_or_else(|| {
-                            Error::arg("hand", format!("link '{}' collider {ci}: rapier cannot build its convex hull", link.name))
+                            Error::arg(
+                                "hand",
+                                format!(
+                                    "link '{}' collider {ci}: rapier cannot build its convex hull",
+                                    link.name
+                                ),
+                            )
                         })?
                     }
-                    ColliderShape::Cuboid { half_extents: h } => SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32),
-                    ColliderShape::Capsule { half_height, radius } => SharedShape::capsule_z(*half_height as f32, *radius as f32),
+                    ColliderShape::Cuboid { half_extents: h } => {
+                        SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32)
+                    }
+                    ColliderShape::Capsule { half_height, radius } => {
+                        SharedShape::capsule_z(*half_height as f32, *radius as f32)
+                    }
                     ColliderShape::Sphere { radius } => SharedShape::ball(*radius as f32),
                 };
                 colliders.push((to_pose(&c.pose), shape));
             }
-            if li > 0 && !(link.mass > 0.0) {
-                return Err(Error::arg("hand", format!("link '{}' has mass {}: a moving multibody link needs mass", link.name, link.mass)));
+            if li > 0 && (link.mass.is_nan() || link.mass <= 0.0) {
+                return Err(Error::arg(
+                    "hand",
+                    format!(
+                        "link '{}' has mass {}: a moving multibody link needs mass",
+                        link.name, link.mass
+                    ),
+                ));
             }
             links.push(LinkTemplate {
                 mass: MassProperties::with_inertia_matrix(to_vec(&link.com), link.mass as f32, to_mat3(&link.inertia)),
@@ -189,7 +211,11 @@ impl SceneTemplate {
             let a = Rotation::from_rotation_arc(Vector::X, to_vec(&j.axis.into_inner()).normalize());
             let frame1 = to_pose(&j.origin) * Pose::from_rotation(a);
             let frame2 = Pose::from_rotation(a);
-            let max_force = if config.quirks.drive_effort_limits { j.drive.max_force as f32 } else { f32::MAX };
+            let max_force = if config.quirks.drive_effort_limits {
+                j.drive.max_force as f32
+            } else {
+                f32::MAX
+            };
             let mut builder = GenericJointBuilder::new(locked)
                 .local_frame1(frame1)
                 .local_frame2(frame2)
@@ -197,28 +223,37 @@ impl SceneTemplate {
                 .motor_model(axis, MotorModel::ForceBased)
                 .set_motor(axis, 0.0, 0.0, j.drive.stiffness as f32, j.drive.damping as f32)
                 .motor_max_force(axis, max_force);
-            let wrist = matches!(j.command, JointCommand::Action(i) if i < NUM_WRIST_COMMANDS);
-            // Finger joints keep their URDF limits (PhysX enforces them, §3.2). Virtual prismatic limits
-            // (±5 m) are far outside the 1 m table and cost a constraint row each: skipped. Virtual revolute
-            // limits (±π) only under the quirk.
-            let limited = !wrist || (j.kind == JointKind::Revolute && config.quirks.wrist_angle_limits);
-            if limited {
+            if j.limit_enforced(config.quirks.wrist_angle_limits) {
                 builder = builder.limits(axis, [j.lower as f32, j.upper as f32]);
             }
-            joints.push(JointTemplate { parent: j.parent, child: j.child, axis, coord, joint: builder.build(), armature: j.drive.armature });
+            joints.push(JointTemplate {
+                parent: j.parent,
+                child: j.child,
+                axis,
+                coord,
+                joint: builder.build(),
+                armature: j.drive.armature,
+            });
         }
 
-        let mut params = IntegrationParameters::default();
-        params.dt = config.timing.physics_dt as f32;
-        params.num_solver_iterations = config.solver.substeps;
-        params.num_internal_pgs_iterations = config.solver.pgs_iterations;
-        params.num_internal_stabilization_iterations = config.solver.stabilization_iterations;
+        let mut params = IntegrationParameters {
+            dt: config.timing.physics_dt as f32,
+            num_solver_iterations: config.solver.substeps,
+            num_internal_pgs_iterations: config.solver.pgs_iterations,
+            num_internal_stabilization_iterations: config.solver.stabilization_iterations,
+            ..Default::default()
+        };
         let c = &config.contact;
         params.contact_softness = SpringCoefficients::new(c.natural_frequency as f32, c.damping_ratio as f32);
-        params.static_contact_softness = SpringCoefficients::new(c.static_natural_frequency as f32, c.static_damping_ratio as f32);
+        params.static_contact_softness =
+            SpringCoefficients::new(c.static_natural_frequency as f32, c.static_damping_ratio as f32);
         params.contact_recycling = c.recycling;
         params.length_unit = 1.0;
-        let offset_shapes = if config.quirks.contact_offset_per_shape { 2.0 } else { 1.0 };
+        let offset_shapes = if config.quirks.contact_offset_per_shape {
+            2.0
+        } else {
+            1.0
+        };
         params.normalized_prediction_distance = (offset_shapes * c.prediction_distance) as f32;
         params.normalized_max_corrective_velocity = c.max_corrective_velocity as f32;
         params.max_ccd_substeps = 0;
@@ -228,7 +263,14 @@ impl SceneTemplate {
             FrictionModelChoice::Coulomb => FrictionModel::Coulomb,
         };
 
-        Ok(SceneTemplate { config: config.clone(), hand, links, joints, palm_link, params })
+        Ok(SceneTemplate {
+            config: config.clone(),
+            hand,
+            links,
+            joints,
+            palm_link,
+            params,
+        })
     }
 
     pub fn config(&self) -> &TaskConfig {
@@ -253,9 +295,10 @@ impl SceneTemplate {
         let mut q = self.hand.joint_targets(&cmd);
         let lim = self.config.hand.wrist_target_limit;
         for (qj, j) in q.iter_mut().zip(&self.hand.joints) {
-            *qj = match j.command {
-                JointCommand::Action(i) if i < NUM_WRIST_COMMANDS => qj.clamp(-lim, lim),
-                _ => qj.clamp(j.lower, j.upper),
+            *qj = if j.is_wrist() {
+                qj.clamp(-lim, lim)
+            } else {
+                qj.clamp(j.lower, j.upper)
             };
         }
         q
@@ -327,11 +370,18 @@ impl<'t> Scene<'t> {
 
         // Hand links: the root fixed, every other link dynamic with the URDF inertial (colliders massless).
         let root = Vector3::from(cfg.scene.hand_root);
-        let poses = template.hand.link_poses(q, Isometry3::from_parts(Translation3::from(root), UnitQuaternion::identity()));
+        let poses = template.hand.link_poses(
+            q,
+            Isometry3::from_parts(Translation3::from(root), UnitQuaternion::identity()),
+        );
         let mut links = Vec::with_capacity(template.links.len());
         let mut hand_colliders = Vec::new();
         for (li, (lt, pose)) in template.links.iter().zip(&poses).enumerate() {
-            let builder = if li == 0 { RigidBodyBuilder::fixed() } else { RigidBodyBuilder::dynamic() };
+            let builder = if li == 0 {
+                RigidBodyBuilder::fixed()
+            } else {
+                RigidBodyBuilder::dynamic()
+            };
             let body = world.insert_body(
                 builder
                     .pose(to_pose(pose))
@@ -359,10 +409,20 @@ impl<'t> Scene<'t> {
                 .insert(links[jt.parent], links[jt.child], jt.joint, true)
                 .expect("the hand is a tree rooted at link 0 (HandModel invariant)");
         }
-        let ids: Vec<MultibodyLinkId> =
-            links.iter().map(|b| *world.multibody_joints.rigid_body_link(*b).expect("hand link is in the multibody")).collect();
+        let ids: Vec<MultibodyLinkId> = links
+            .iter()
+            .map(|b| {
+                *world
+                    .multibody_joints
+                    .rigid_body_link(*b)
+                    .expect("hand link is in the multibody")
+            })
+            .collect();
         let multibody = ids[0].multibody;
-        debug_assert!(ids.iter().all(|id| id.multibody == multibody), "the hand is one multibody");
+        debug_assert!(
+            ids.iter().all(|id| id.multibody == multibody),
+            "the hand is one multibody"
+        );
         let mb_links: Vec<usize> = ids.iter().map(|id| id.id).collect();
         // A new multibody's root starts as a free (6-DoF) joint; forward kinematics sees the fixed root body
         // and drops those DoFs, which shifts every assembly id: read the ids only after it.
@@ -373,20 +433,37 @@ impl<'t> Scene<'t> {
         let c = &cfg.contact;
         let dt = cfg.timing.physics_dt;
         let friction = if c.friction_anchors {
-            Some(HandObjectFriction::anchors(c.anchor_break_distance, c.anchor_slip_ratio, dt))
+            Some(HandObjectFriction::anchors(
+                c.anchor_break_distance,
+                c.anchor_slip_ratio,
+                dt,
+            ))
         } else if c.friction_creep > 0.0 {
             Some(HandObjectFriction::creep(c.friction_creep, dt))
         } else {
             None
         };
-        let mut scene = Scene { template, world, links, hand_colliders, multibody, mb_links, dofs, object: None, friction };
+        let mut scene = Scene {
+            template,
+            world,
+            links,
+            hand_colliders,
+            multibody,
+            mb_links,
+            dofs,
+            object: None,
+            friction,
+        };
         scene.set_joint_positions(q);
         scene.set_targets(q);
         scene
     }
 
     fn mb(&self) -> &Multibody {
-        self.world.multibody_joints.get_multibody(self.multibody).expect("hand multibody")
+        self.world
+            .multibody_joints
+            .get_multibody(self.multibody)
+            .expect("hand multibody")
     }
 
     /// Teleports the hand joints to `q` (from the zero velocity state of a fresh world), updates the link
@@ -394,7 +471,10 @@ impl<'t> Scene<'t> {
     fn set_joint_positions(&mut self, q: &[f64; NUM_JOINTS]) {
         let tpl = self.template;
         let world = &mut self.world;
-        let mb = world.multibody_joints.get_multibody_mut(self.multibody).expect("hand multibody");
+        let mb = world
+            .multibody_joints
+            .get_multibody_mut(self.multibody)
+            .expect("hand multibody");
         let mut disp = vec![0.0f32; mb.ndofs()];
         for (j, jt) in tpl.joints.iter().enumerate() {
             let current = mb.link(self.mb_links[jt.child]).unwrap().joint().coords()[jt.coord];
@@ -410,7 +490,10 @@ impl<'t> Scene<'t> {
         let mut damping = vec![0.0f64; mb.ndofs()];
         for (lt, &id) in tpl.links.iter().zip(&self.mb_links).skip(1) {
             let jac = mb.body_jacobian(id);
-            let rot = from_pose(mb.link(id).unwrap().local_to_world()).rotation.to_rotation_matrix().into_inner();
+            let rot = from_pose(mb.link(id).unwrap().local_to_world())
+                .rotation
+                .to_rotation_matrix()
+                .into_inner();
             let inertia_world = rot * lt.inertia * rot.transpose();
             for (d, slot) in damping.iter_mut().enumerate() {
                 let v = Vector3::new(jac[(0, d)] as f64, jac[(1, d)] as f64, jac[(2, d)] as f64);
@@ -429,9 +512,18 @@ impl<'t> Scene<'t> {
 
     /// Sets the 17 PD targets (Isaac order).
     pub fn set_targets(&mut self, q: &[f64; NUM_JOINTS]) {
-        let mb = self.world.multibody_joints.get_multibody_mut(self.multibody).expect("hand multibody");
+        let mb = self
+            .world
+            .multibody_joints
+            .get_multibody_mut(self.multibody)
+            .expect("hand multibody");
         for (j, jt) in self.template.joints.iter().enumerate() {
-            mb.link_mut(self.mb_links[jt.child]).expect("hand link").joint.data.motors[jt.axis as usize].target_pos = q[j] as f32;
+            mb.link_mut(self.mb_links[jt.child])
+                .expect("hand link")
+                .joint
+                .data
+                .motors[jt.axis as usize]
+                .target_pos = q[j] as f32;
         }
     }
 
@@ -440,15 +532,23 @@ impl<'t> Scene<'t> {
     pub fn place_object(&mut self, shape: &ObjectShape, rotation: &Matrix3<f64>, p: &ObjectParams) -> Isometry3<f64> {
         let cfg = &self.template.config;
         let rule = combine_rule(cfg.contact.friction_combine);
-        let z = cfg.scene.table_top() - shape.min_z(p.scale, rotation) + cfg.object.spawn_clearance;
+        let z = cfg.spawn_position(shape.min_z(p.scale, rotation)).z;
         let rot = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*rotation));
         let pose = Isometry3::from_parts(Translation3::new(0.0, 0.0, z), rot);
         // Mass properties: density-1000 geometry, mass set to `p.mass`; inertia scaled with it (physical)
         // or kept (the challenge quirk, §5.2).
         let (mass1000, com, inertia1000) = shape.mass.scaled(p.scale, cfg.object.density);
-        let inertia = if cfg.quirks.keep_density_inertia { inertia1000 } else { inertia1000 * (p.mass / mass1000) };
+        let inertia = if cfg.quirks.keep_density_inertia {
+            inertia1000
+        } else {
+            inertia1000 * (p.mass / mass1000)
+        };
         let mprops = MassProperties::with_inertia_matrix(to_vec(&com.coords), p.mass as f32, to_mat3(&inertia));
-        let angular_damping = if cfg.quirks.object_asset_damping { cfg.object.angular_damping } else { 0.0 };
+        let angular_damping = if cfg.quirks.object_asset_damping {
+            cfg.object.angular_damping
+        } else {
+            0.0
+        };
         let body = self.world.insert_body(
             RigidBodyBuilder::dynamic()
                 .pose(to_pose(&pose))
@@ -460,18 +560,32 @@ impl<'t> Scene<'t> {
         let s = p.scale as f32;
         let mut colliders = Vec::with_capacity(shape.pieces.len());
         for (i, piece) in shape.pieces.iter().enumerate() {
-            let friction = if cfg.quirks.friction_first_piece_only && i > 0 { cfg.object.other_pieces_friction } else { p.friction };
-            let scaled = piece.shape.clone().scaled(Vector::splat(s)).expect("uniform positive scaling of a convex polyhedron");
-            let hooks = if self.friction.is_some() { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() };
-            colliders.push(self.world.insert_collider(
-                ColliderBuilder::new(SharedShape::new(scaled))
-                    .active_hooks(hooks)
-                    .density(0.0)
-                    .friction(friction as f32)
-                    .friction_combine_rule(rule)
-                    .collision_groups(groups(OBJECT, HAND | TABLE | GROUND)),
-                Some(body),
-            ));
+            let friction = if cfg.quirks.friction_first_piece_only && i > 0 {
+                cfg.object.other_pieces_friction
+            } else {
+                p.friction
+            };
+            let scaled = piece
+                .shape
+                .clone()
+                .scaled(Vector::splat(s))
+                .expect("uniform positive scaling of a convex polyhedron");
+            let hooks = if self.friction.is_some() {
+                ActiveHooks::MODIFY_SOLVER_CONTACTS
+            } else {
+                ActiveHooks::empty()
+            };
+            colliders.push(
+                self.world.insert_collider(
+                    ColliderBuilder::new(SharedShape::new(scaled))
+                        .active_hooks(hooks)
+                        .density(0.0)
+                        .friction(friction as f32)
+                        .friction_combine_rule(rule)
+                        .collision_groups(groups(OBJECT, HAND | TABLE | GROUND)),
+                    Some(body),
+                ),
+            );
         }
         self.object = Some((body, colliders));
         pose
@@ -505,7 +619,7 @@ impl<'t> Scene<'t> {
                 JointKind::Prismatic => (d.max_prismatic_speed, "max_prismatic_speed", "m/s"),
                 JointKind::Revolute => (d.max_revolute_speed, "max_revolute_speed", "rad/s"),
             };
-            if !(s <= limit) {
+            if exceeds(s, limit) {
                 return Err(Divergence(format!(
                     "hand joint '{}' speed {s:.3e} {unit} exceeds divergence.{field} {limit}",
                     joint.name
@@ -515,7 +629,10 @@ impl<'t> Scene<'t> {
         if let Some((body, _)) = &self.object {
             let rb = &self.world.bodies[*body];
             let (lin, ang) = (rb.linvel().length() as f64, rb.angvel().length() as f64);
-            if !rb.translation().is_finite() || !(lin <= d.max_object_speed) || !(ang <= d.max_object_angular_speed) {
+            if !rb.translation().is_finite()
+                || exceeds(lin, d.max_object_speed)
+                || exceeds(ang, d.max_object_angular_speed)
+            {
                 return Err(Divergence(format!(
                     "object speed {lin:.3e} m/s / {ang:.3e} rad/s exceeds divergence.max_object_speed {} / max_object_angular_speed {}",
                     d.max_object_speed, d.max_object_angular_speed
@@ -586,12 +703,18 @@ impl<'t> Scene<'t> {
     /// is placed or without contact. Read from rapier's solver manifolds (the clusters when clustering
     /// applied), i.e. what the solver actually applied.
     pub fn hand_object_contact(&self) -> (f64, f64) {
-        let Some((_, obj_colliders)) = &self.object else { return (0.0, 0.0) };
+        let Some((_, obj_colliders)) = &self.object else {
+            return (0.0, 0.0);
+        };
         let dt = self.template.params.dt as f64;
         let (mut impulse, mut depth) = (0.0f64, 0.0f64);
         for &oc in obj_colliders {
             for pair in self.world.contact_pairs_with(oc) {
-                let other = if pair.collider1 == oc { pair.collider2 } else { pair.collider1 };
+                let other = if pair.collider1 == oc {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
                 if !self.hand_colliders.contains(&other) {
                     continue;
                 }
@@ -609,7 +732,9 @@ impl<'t> Scene<'t> {
     /// Smallest distance between the object and any hand collider, up to `max` (returns `max` when all
     /// are farther). Exact parry queries on the current poses, independent of rapier's contact cache.
     pub fn object_hand_distance(&self, max: f64) -> f64 {
-        let Some((_, obj_colliders)) = &self.object else { return max };
+        let Some((_, obj_colliders)) = &self.object else {
+            return max;
+        };
         let mut best = max as f32;
         for &oc in obj_colliders {
             let o = &self.world.colliders[oc];
@@ -726,4 +851,9 @@ impl<'t> Scene<'t> {
             friction: s.friction.clone(),
         }
     }
+}
+
+/// A speed over its divergence limit; NaN counts as over (a non-finite state has diverged).
+fn exceeds(speed: f64, limit: f64) -> bool {
+    speed.is_nan() || speed > limit
 }

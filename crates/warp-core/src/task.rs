@@ -20,8 +20,8 @@
 //! defaults. Unknown sections or fields are errors naming them (`#[serde(deny_unknown_fields)]`).
 
 use nalgebra::{Point3, Vector3};
-use serde::{Deserialize, Serialize};
 use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 use crate::error::{Error, Result};
@@ -69,7 +69,12 @@ pub struct Timing {
 
 impl Default for Timing {
     fn default() -> Self {
-        Timing { physics_dt: 1.0 / 120.0, steps_per_control: 6, steps_before_object: 2, warmup_steps: 120 }
+        Timing {
+            physics_dt: 1.0 / 120.0,
+            steps_per_control: 6,
+            steps_before_object: 2,
+            warmup_steps: 120,
+        }
     }
 }
 
@@ -114,7 +119,11 @@ impl SceneConfig {
     /// The hand base origin for the wrist command (x, y, z): (x, y, z) + root + (0, 0, wrist_z_offset)
     /// (§2: c = (0, 0, 0.6025)).
     pub fn wrist_offset(&self) -> Vector3<f64> {
-        Vector3::new(self.hand_root[0], self.hand_root[1], self.hand_root[2] + self.wrist_z_offset)
+        Vector3::new(
+            self.hand_root[0],
+            self.hand_root[1],
+            self.hand_root[2] + self.wrist_z_offset,
+        )
     }
 }
 
@@ -202,7 +211,8 @@ impl Criteria {
     pub fn update_latch(&self, latched: bool, pos: &Point3<f64>) -> bool {
         let goal = Point3::from(self.goal);
         let reached = (pos - goal).norm() <= self.goal_radius || (self.goal_height_rule && pos.z >= goal.z);
-        let in_box = pos.x.abs() <= self.in_box_half_xy && pos.y.abs() <= self.in_box_half_xy && pos.z < self.in_box_z_max;
+        let in_box =
+            pos.x.abs() <= self.in_box_half_xy && pos.y.abs() <= self.in_box_half_xy && pos.z < self.in_box_z_max;
         (latched || reached) && in_box
     }
 
@@ -229,7 +239,12 @@ pub struct HandConfig {
 
 impl Default for HandConfig {
     fn default() -> Self {
-        HandConfig { link_linear_damping: 50.0, link_angular_damping: 1.0, friction: 1.0, wrist_target_limit: 10.0 }
+        HandConfig {
+            link_linear_damping: 50.0,
+            link_angular_damping: 1.0,
+            friction: 1.0,
+            wrist_target_limit: 10.0,
+        }
     }
 }
 
@@ -242,6 +257,20 @@ pub enum FrictionCombine {
     Multiply,
     Max,
     GeometricMean,
+}
+
+impl FrictionCombine {
+    /// The pair's coefficient under this rule: what rapier computes for two colliders, and what the MuJoCo
+    /// cross-check puts on an explicit contact pair.
+    pub fn combine(self, a: f64, b: f64) -> f64 {
+        match self {
+            FrictionCombine::Average => 0.5 * (a + b),
+            FrictionCombine::Min => a.min(b),
+            FrictionCombine::Multiply => a * b,
+            FrictionCombine::Max => a.max(b),
+            FrictionCombine::GeometricMean => (a * b).sqrt(),
+        }
+    }
 }
 
 /// Contact model (ours: rapier's contacts are soft, R3). Measured by `tests/engine_contact.rs` and by
@@ -372,7 +401,12 @@ pub struct SolverConfig {
 
 impl Default for SolverConfig {
     fn default() -> Self {
-        SolverConfig { substeps: 2, pgs_iterations: 32, stabilization_iterations: 1, object_additional_iterations: 0 }
+        SolverConfig {
+            substeps: 2,
+            pgs_iterations: 32,
+            stabilization_iterations: 1,
+            object_additional_iterations: 0,
+        }
     }
 }
 
@@ -396,7 +430,12 @@ pub struct DivergenceConfig {
 
 impl Default for DivergenceConfig {
     fn default() -> Self {
-        DivergenceConfig { max_object_speed: 50.0, max_object_angular_speed: 2000.0, max_prismatic_speed: 50.0, max_revolute_speed: 2000.0 }
+        DivergenceConfig {
+            max_object_speed: 50.0,
+            max_object_angular_speed: 2000.0,
+            max_prismatic_speed: 50.0,
+            max_revolute_speed: 2000.0,
+        }
     }
 }
 
@@ -468,7 +507,11 @@ pub struct EarlyStop {
 
 impl Default for EarlyStop {
     fn default() -> Self {
-        EarlyStop { grasped_lift: 0.02, rest_speed: 0.01, quiet_steps: 3 }
+        EarlyStop {
+            grasped_lift: 0.02,
+            rest_speed: 0.01,
+            quiet_steps: 3,
+        }
     }
 }
 
@@ -515,7 +558,9 @@ fn merge(base: &mut Value, over: Value) {
 }
 
 fn section<T: DeserializeOwned>(map: &mut Map<String, Value>, key: &str) -> Result<T> {
-    let v = map.remove(key).expect("every section is present in the merged defaults");
+    let v = map
+        .remove(key)
+        .expect("every section is present in the merged defaults");
     serde_json::from_value(v).map_err(|e| Error::arg(format!("config.{key}"), e.to_string()))
 }
 
@@ -530,7 +575,10 @@ impl TaskConfig {
             criteria: Criteria::default(),
             hand: HandConfig::default(),
             hand_model: HandOptions {
-                wrist_drive: Drive { armature: WRIST_ARMATURE, ..HandOptions::default().wrist_drive },
+                wrist_drive: Drive {
+                    armature: WRIST_ARMATURE,
+                    ..HandOptions::default().wrist_drive
+                },
                 finger_drive: Drive {
                     armature: FINGER_ARMATURE,
                     ..HandOptions::default().finger_drive
@@ -551,20 +599,31 @@ impl TaskConfig {
         let over: Value = serde_json::from_str(if json.trim().is_empty() { "{}" } else { json })
             .map_err(|e| Error::arg("config", format!("not valid JSON: {e}")))?;
         let Value::Object(mut over) = over else {
-            return Err(Error::arg("config", "must be a JSON object of overrides, e.g. {\"profile\": \"challenge\"}"));
+            return Err(Error::arg(
+                "config",
+                "must be a JSON object of overrides, e.g. {\"profile\": \"challenge\"}",
+            ));
         };
         let profile: Profile = match over.remove("profile") {
             None => Profile::default(),
             Some(p) => serde_json::from_value(p).map_err(|e| Error::arg("config.profile", e.to_string()))?,
         };
         let mut merged = serde_json::to_value(TaskConfig::for_profile(profile)).expect("TaskConfig serialises");
-        let Value::Object(defaults) = &merged else { unreachable!("TaskConfig serialises to an object") };
+        let Value::Object(defaults) = &merged else {
+            unreachable!("TaskConfig serialises to an object")
+        };
         if let Some(unknown) = over.keys().find(|k| !defaults.contains_key(*k)) {
             let known: Vec<&str> = defaults.keys().map(String::as_str).collect();
-            return Err(Error::arg("config", format!("unknown section `{unknown}`, expected one of {}", known.join(", "))));
+            return Err(Error::arg(
+                "config",
+                format!("unknown section `{unknown}`, expected one of {}", known.join(", ")),
+            ));
         }
         if let Some((k, _)) = over.iter().find(|(_, v)| !v.is_object()) {
-            return Err(Error::arg(format!("config.{k}"), "must be a JSON object of field overrides"));
+            return Err(Error::arg(
+                format!("config.{k}"),
+                "must be a JSON object of field overrides",
+            ));
         }
         merge(&mut merged, Value::Object(over));
         let Value::Object(mut m) = merged else { unreachable!() };
@@ -594,16 +653,32 @@ impl TaskConfig {
     /// Range checks, each error naming the field.
     pub fn validate(&self) -> Result<()> {
         fn positive(name: &str, v: f64) -> Result<()> {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(Error::arg(name, format!("must be finite and > 0, got {v}"))) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::arg(name, format!("must be finite and > 0, got {v}")))
+            }
         }
         fn non_negative(name: &str, v: f64) -> Result<()> {
-            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(Error::arg(name, format!("must be finite and ≥ 0, got {v}"))) }
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::arg(name, format!("must be finite and ≥ 0, got {v}")))
+            }
         }
         fn finite(name: &str, v: &[f64]) -> Result<()> {
-            if v.iter().all(|x| x.is_finite()) { Ok(()) } else { Err(Error::arg(name, format!("must be finite, got {v:?}"))) }
+            if v.iter().all(|x| x.is_finite()) {
+                Ok(())
+            } else {
+                Err(Error::arg(name, format!("must be finite, got {v:?}")))
+            }
         }
         fn at_least_one(name: &str, v: usize) -> Result<()> {
-            if v >= 1 { Ok(()) } else { Err(Error::arg(name, "must be at least 1")) }
+            if v >= 1 {
+                Ok(())
+            } else {
+                Err(Error::arg(name, "must be at least 1"))
+            }
         }
         let t = &self.timing;
         positive("config.timing.physics_dt", t.physics_dt)?;
@@ -628,7 +703,11 @@ impl TaskConfig {
         if o.hull_budget < crate::mesh::MIN_HULL_BUDGET {
             return Err(Error::arg(
                 "config.object.hull_budget",
-                format!("must be at least {}, got {}", crate::mesh::MIN_HULL_BUDGET, o.hull_budget),
+                format!(
+                    "must be at least {}, got {}",
+                    crate::mesh::MIN_HULL_BUDGET,
+                    o.hull_budget
+                ),
             ));
         }
         let c = &self.criteria;
@@ -658,7 +737,10 @@ impl TaskConfig {
         positive("config.contact.anchor_slip_ratio", k.anchor_slip_ratio)?;
         non_negative("config.contact.friction_creep", k.friction_creep)?;
         if k.friction_anchors && k.friction_creep > 0.0 {
-            return Err(Error::arg("config.contact.friction_creep", "cannot be combined with contact.friction_anchors (an anchor pulls the creep back)"));
+            return Err(Error::arg(
+                "config.contact.friction_creep",
+                "cannot be combined with contact.friction_anchors (an anchor pulls the creep back)",
+            ));
         }
         at_least_one("config.solver.substeps", self.solver.substeps)?;
         at_least_one("config.solver.pgs_iterations", self.solver.pgs_iterations)?;
@@ -674,6 +756,12 @@ impl TaskConfig {
         Ok(())
     }
 
+    /// Where the object is placed after the reset steps (§5.3): x = y = 0, its lowest point (`min_z`, the
+    /// lowest z of its rotated, scaled surface samples) `object.spawn_clearance` above the table top.
+    pub fn spawn_position(&self, min_z: f64) -> Point3<f64> {
+        Point3::new(0.0, 0.0, self.scene.table_top() - min_z + self.object.spawn_clearance)
+    }
+
     /// Physics steps of an episode with a plan of `plan_len` frames (no early stop).
     pub fn episode_steps(&self, plan_len: usize) -> usize {
         let t = &self.timing;
@@ -684,6 +772,33 @@ impl TaskConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn friction_combine_rules_match_their_definitions() {
+        let (a, b) = (20.0, 0.5);
+        assert_eq!(FrictionCombine::Average.combine(a, b), 10.25);
+        assert_eq!(FrictionCombine::Min.combine(a, b), 0.5);
+        assert_eq!(FrictionCombine::Multiply.combine(a, b), 10.0);
+        assert_eq!(FrictionCombine::Max.combine(a, b), 20.0);
+        assert!((FrictionCombine::GeometricMean.combine(a, b) - 10f64.sqrt()).abs() < 1e-15);
+        for rule in [
+            FrictionCombine::Average,
+            FrictionCombine::Min,
+            FrictionCombine::Multiply,
+            FrictionCombine::Max,
+            FrictionCombine::GeometricMean,
+        ] {
+            assert_eq!(rule.combine(a, b), rule.combine(b, a), "{rule:?} is symmetric");
+        }
+    }
+
+    #[test]
+    fn spawn_position_puts_the_lowest_point_at_the_clearance() {
+        let c = TaskConfig::for_profile(Profile::Challenge);
+        let p = c.spawn_position(-0.031);
+        assert_eq!((p.x, p.y), (0.0, 0.0));
+        assert!((p.z - 0.031 - c.scene.table_top() - c.object.spawn_clearance).abs() < 1e-15);
+    }
 
     #[test]
     fn defaults_round_trip_through_json() {
@@ -698,7 +813,8 @@ mod tests {
     fn profile_sets_quirk_defaults_and_fields_override_them() {
         let c = TaskConfig::from_json(r#"{"profile": "challenge"}"#).unwrap();
         assert!(c.quirks.friction_first_piece_only && c.quirks.keep_density_inertia && c.quirks.wrist_angle_limits);
-        let c = TaskConfig::from_json(r#"{"profile": "challenge", "quirks": {"keep_density_inertia": false}}"#).unwrap();
+        let c =
+            TaskConfig::from_json(r#"{"profile": "challenge", "quirks": {"keep_density_inertia": false}}"#).unwrap();
         assert!(c.quirks.friction_first_piece_only && !c.quirks.keep_density_inertia);
         let c = TaskConfig::from_json("{}").unwrap();
         assert_eq!(c, TaskConfig::default());
@@ -712,11 +828,17 @@ mod tests {
         let challenge = TaskConfig::from_json(r#"{"profile": "challenge"}"#).unwrap();
         // the drives, the contact model and the solver are the same in both; only the quirks differ
         assert_eq!(challenge.hand_model, physical.hand_model);
-        assert_eq!((&challenge.contact, &challenge.solver), (&physical.contact, &physical.solver));
+        assert_eq!(
+            (&challenge.contact, &challenge.solver),
+            (&physical.contact, &physical.solver)
+        );
         assert_ne!(challenge.quirks, physical.quirks);
         let c = TaskConfig::from_json(r#"{"hand_model": {"finger_drive": {"armature": 0.0}}}"#).unwrap();
         assert_eq!(c.hand_model.finger_drive.armature, 0.0);
-        assert_eq!(c.hand_model.finger_drive.max_force, physical.hand_model.finger_drive.max_force);
+        assert_eq!(
+            c.hand_model.finger_drive.max_force,
+            physical.hand_model.finger_drive.max_force
+        );
     }
 
     #[test]
@@ -729,11 +851,15 @@ mod tests {
 
     #[test]
     fn typos_are_errors_naming_the_field_or_section() {
-        let e = TaskConfig::from_json(r#"{"contact": {"natural_frequncy": 500}}"#).unwrap_err().to_string();
+        let e = TaskConfig::from_json(r#"{"contact": {"natural_frequncy": 500}}"#)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("config.contact") && e.contains("natural_frequncy"), "{e}");
         let e = TaskConfig::from_json(r#"{"contakt": {}}"#).unwrap_err().to_string();
         assert!(e.contains("contakt"), "{e}");
-        let e = TaskConfig::from_json(r#"{"profile": "isaac"}"#).unwrap_err().to_string();
+        let e = TaskConfig::from_json(r#"{"profile": "isaac"}"#)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("config.profile") && e.contains("isaac"), "{e}");
         let e = TaskConfig::from_json(r#"{"timing": 3}"#).unwrap_err().to_string();
         assert!(e.contains("config.timing"), "{e}");
@@ -743,11 +869,17 @@ mod tests {
 
     #[test]
     fn out_of_range_values_are_errors_naming_the_field() {
-        let e = TaskConfig::from_json(r#"{"timing": {"physics_dt": -1}}"#).unwrap_err().to_string();
+        let e = TaskConfig::from_json(r#"{"timing": {"physics_dt": -1}}"#)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("config.timing.physics_dt"), "{e}");
-        let e = TaskConfig::from_json(r#"{"object": {"hull_budget": 3}}"#).unwrap_err().to_string();
+        let e = TaskConfig::from_json(r#"{"object": {"hull_budget": 3}}"#)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("config.object.hull_budget"), "{e}");
-        let e = TaskConfig::from_json(r#"{"solver": {"substeps": 0}}"#).unwrap_err().to_string();
+        let e = TaskConfig::from_json(r#"{"solver": {"substeps": 0}}"#)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("config.solver.substeps"), "{e}");
     }
 
@@ -774,7 +906,10 @@ mod tests {
         // ... and clears outside the box.
         assert!(!c.update_latch(true, &p(1.6, 0.0, 0.62)));
         assert!(!c.update_latch(true, &p(0.0, 0.0, 2.0)));
-        let no_height = Criteria { goal_height_rule: false, ..Criteria::default() };
+        let no_height = Criteria {
+            goal_height_rule: false,
+            ..Criteria::default()
+        };
         assert!(!no_height.update_latch(false, &p(1.0, 0.0, 0.95)));
     }
 }

@@ -55,7 +55,10 @@ pub fn check_action(name: &str, action: &Command) -> Result<()> {
             return Err(Error::arg(name, format!("element {i} is {v} (must be finite)")));
         }
         if !(-1.0..=1.0).contains(&v) {
-            return Err(Error::arg(name, format!("element {i} is {v}, outside [-1, 1] (actions are not clipped)")));
+            return Err(Error::arg(
+                name,
+                format!("element {i} is {v}, outside [-1, 1] (actions are not clipped)"),
+            ));
         }
     }
     Ok(())
@@ -89,11 +92,17 @@ impl<'d> Warp<'d> {
     pub fn new(demo: &'d Demo, action: &Command, object_pos: Vector3<f64>) -> Result<Warp<'d>> {
         check_action("action", action)?;
         if !object_pos.iter().all(|v| v.is_finite()) {
-            return Err(Error::arg("object_pos", format!("{:?} contains a non-finite value", object_pos.as_slice())));
+            return Err(Error::arg(
+                "object_pos",
+                format!("{:?} contains a non-finite value", object_pos.as_slice()),
+            ));
         }
         let translation = POSITION_SCALE * Vector3::new(action[0], action[1], action[2]);
-        let rotation =
-            euler_xyz_to_matrix([ROTATION_SCALE * action[3], ROTATION_SCALE * action[4], ROTATION_SCALE * action[5]]);
+        let rotation = euler_xyz_to_matrix([
+            ROTATION_SCALE * action[3],
+            ROTATION_SCALE * action[4],
+            ROTATION_SCALE * action[5],
+        ]);
         let before_lift = demo.object_centric()[demo.lift_onset() - 2].position;
         let lift_shift = rotation * before_lift + translation - before_lift;
 
@@ -156,7 +165,11 @@ impl<'d> Warp<'d> {
         } else {
             rel.position + self.lift_shift
         };
-        TrackFrame { position: hat + self.to_command, rotation: self.rotation * rel.rotation, fingers: self.fingers(t) }
+        TrackFrame {
+            position: hat + self.to_command,
+            rotation: self.rotation * rel.rotation,
+            fingers: self.fingers(t),
+        }
     }
 
     /// All T warped frames in order.
@@ -195,8 +208,14 @@ impl<'d> Warp<'d> {
     fn closure_profile(&self, q: &[f64; 6], t: usize, t_g: usize) -> f64 {
         let (sum, count) = (0..6)
             .filter(|&j| self.scale[j].is_some())
-            .fold((0.0, 0usize), |(s, n), j| (s + (q[j] - self.open[j]) / self.closure[j], n + 1));
-        if count == 0 { (t - 1) as f64 / (t_g - 1) as f64 } else { (sum / count as f64).clamp(0.0, 1.0) }
+            .fold((0.0, 0usize), |(s, n), j| {
+                (s + (q[j] - self.open[j]) / self.closure[j], n + 1)
+            });
+        if count == 0 {
+            (t - 1) as f64 / (t_g - 1) as f64
+        } else {
+            (sum / count as f64).clamp(0.0, 1.0)
+        }
     }
 }
 
@@ -227,7 +246,10 @@ pub fn warp_track(
 /// Ok when every element of `command` is finite; otherwise an error naming `name`.
 pub fn check_finite_command(name: &str, command: &Command) -> Result<()> {
     match command.iter().position(|v| !v.is_finite()) {
-        Some(i) => Err(Error::arg(name, format!("element {i} is {} (must be finite)", command[i]))),
+        Some(i) => Err(Error::arg(
+            name,
+            format!("element {i} is {} (must be finite)", command[i]),
+        )),
         None => Ok(()),
     }
 }
@@ -321,18 +343,28 @@ pub(crate) mod tests {
         let mut a = zero();
         a[7] = 1.0 + 1e-12;
         let msg = Warp::new(&demo, &a, demo.object_pos()).unwrap_err().to_string();
-        assert!(msg.starts_with("action: element 7 is 1.000000000001, outside [-1, 1]"), "{msg}");
+        assert!(
+            msg.starts_with("action: element 7 is 1.000000000001, outside [-1, 1]"),
+            "{msg}"
+        );
         a[7] = f64::NAN;
         assert!(
-            Warp::new(&demo, &a, demo.object_pos()).unwrap_err().to_string().starts_with("action: element 7 is NaN")
+            Warp::new(&demo, &a, demo.object_pos())
+                .unwrap_err()
+                .to_string()
+                .starts_with("action: element 7 is NaN")
         );
         a[7] = -1.0;
         assert!(Warp::new(&demo, &a, demo.object_pos()).is_ok(), "bounds are inclusive");
-        let msg = Warp::new(&demo, &zero(), Vector3::new(0.0, f64::NAN, 0.0)).unwrap_err().to_string();
+        let msg = Warp::new(&demo, &zero(), Vector3::new(0.0, f64::NAN, 0.0))
+            .unwrap_err()
+            .to_string();
         assert!(msg.starts_with("object_pos: "), "{msg}");
         let mut reset = demo.actions()[0];
         reset[4] = f64::INFINITY;
-        let msg = warp_track(&demo, &zero(), demo.object_pos(), &reset).unwrap_err().to_string();
+        let msg = warp_track(&demo, &zero(), demo.object_pos(), &reset)
+            .unwrap_err()
+            .to_string();
         assert!(msg.starts_with("reset_command: element 4"), "{msg}");
     }
 

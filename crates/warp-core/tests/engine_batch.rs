@@ -4,7 +4,7 @@
 mod engine_common;
 
 use engine_common::*;
-use warp_core::rollout::{Engine, Episode, EpisodeResult, RolloutOptions, Status};
+use warp_core::rollout::{Engine, Episode, RolloutOptions, Status};
 
 /// A plan that drives the open palm into the box at the table centre and pushes it (contact-rich),
 /// `offset` shifting the approach sideways so episodes differ.
@@ -38,13 +38,16 @@ fn push_batch(e: &mut Engine) -> Vec<Episode> {
         .collect()
 }
 
-
 #[test]
 fn results_are_bitwise_identical_for_any_thread_count_and_across_runs() {
     let mut e = engine("{}");
     let batch = push_batch(&mut e);
     let run = |threads| {
-        let opts = RolloutOptions { record: vec![true; batch.len()], num_threads: Some(threads), ..Default::default() };
+        let opts = RolloutOptions {
+            record: vec![true; batch.len()],
+            num_threads: Some(threads),
+            ..Default::default()
+        };
         e.rollout(&batch, &opts).unwrap().iter().map(bits).collect::<Vec<_>>()
     };
     let one = run(1);
@@ -53,13 +56,19 @@ fn results_are_bitwise_identical_for_any_thread_count_and_across_runs() {
     assert_eq!(one, run(1), "two runs on 1 thread");
     // The episodes really touched the box (the test is about contact-rich worlds).
     let r = e.rollout(&batch, &RolloutOptions::default()).unwrap();
-    let moved = r.iter().filter(|r| (r.final_obj_pos[1] - r.settled_pos[1]).abs() > 0.01).count();
+    let moved = r
+        .iter()
+        .filter(|r| (r.final_obj_pos[1] - r.settled_pos[1]).abs() > 0.01)
+        .count();
     assert!(moved >= 2, "only {moved} of {} pushes moved the box", r.len());
     // And a fresh engine (same config, same registrations) gives the same results.
     let mut e2 = engine("{}");
     let batch2 = push_batch(&mut e2);
     let r2 = e2.rollout(&batch2, &RolloutOptions::default()).unwrap();
-    assert_eq!(r.iter().map(bits).collect::<Vec<_>>(), r2.iter().map(bits).collect::<Vec<_>>());
+    assert_eq!(
+        r.iter().map(bits).collect::<Vec<_>>(),
+        r2.iter().map(bits).collect::<Vec<_>>()
+    );
 }
 
 #[test]
@@ -86,9 +95,27 @@ fn bad_input_is_an_error_naming_the_field_before_any_simulation() {
     assert!(m.starts_with("mass[1]"), "{m}");
     let m = err(&|b| b[1].friction = f64::NAN);
     assert!(m.starts_with("friction[1]"), "{m}");
-    let m = e.rollout(&batch, &RolloutOptions { record: vec![true], ..Default::default() }).unwrap_err().to_string();
+    let m = e
+        .rollout(
+            &batch,
+            &RolloutOptions {
+                record: vec![true],
+                ..Default::default()
+            },
+        )
+        .unwrap_err()
+        .to_string();
     assert!(m.starts_with("record"), "{m}");
-    let m = e.rollout(&batch, &RolloutOptions { num_threads: Some(0), ..Default::default() }).unwrap_err().to_string();
+    let m = e
+        .rollout(
+            &batch,
+            &RolloutOptions {
+                num_threads: Some(0),
+                ..Default::default()
+            },
+        )
+        .unwrap_err()
+        .to_string();
     assert!(m.starts_with("num_threads"), "{m}");
     // A NaN in a plan does not stop `observe`, which ignores plans.
     let mut b = batch.clone();
@@ -107,15 +134,29 @@ fn a_diverging_episode_is_reported_and_leaves_its_neighbours_untouched() {
         c[0] = 10.0;
     }
     let mixed = vec![batch[0].clone(), bad, batch[2].clone()];
-    let r = e.rollout(&mixed, &RolloutOptions { num_threads: Some(2), ..Default::default() }).unwrap();
+    let r = e
+        .rollout(
+            &mixed,
+            &RolloutOptions {
+                num_threads: Some(2),
+                ..Default::default()
+            },
+        )
+        .unwrap();
     assert_eq!(r[1].status, Status::Diverged);
     assert!(r[1].status_reason.contains("speed"), "{}", r[1].status_reason);
     assert!(!r[1].success && !r[1].held && r[1].final_lift.is_nan());
     // It diverged during control step 6, after the warm-up: the observation is kept.
     let c = e.config();
-    assert!(r[1].steps > c.episode_steps(5) as u64 && r[1].steps <= c.episode_steps(6) as u64, "steps {}", r[1].steps);
+    assert!(
+        r[1].steps > c.episode_steps(5) as u64 && r[1].steps <= c.episode_steps(6) as u64,
+        "steps {}",
+        r[1].steps
+    );
     assert!(r[1].palm_pose0.iter().all(|v| v.is_finite()));
-    let alone = e.rollout(&[batch[0].clone(), batch[2].clone()], &RolloutOptions::default()).unwrap();
+    let alone = e
+        .rollout(&[batch[0].clone(), batch[2].clone()], &RolloutOptions::default())
+        .unwrap();
     for (got, want) in [(&r[0], &alone[0]), (&r[2], &alone[1])] {
         assert_eq!(got.status, Status::Ok);
         assert_eq!(bits(got), bits(want));
@@ -143,7 +184,15 @@ fn traces_start_with_the_observation_and_follow_the_plan() {
     let mut e = engine("{}");
     let batch = push_batch(&mut e);
     let record = vec![false, true, false, true];
-    let r = e.rollout(&batch, &RolloutOptions { record: record.clone(), ..Default::default() }).unwrap();
+    let r = e
+        .rollout(
+            &batch,
+            &RolloutOptions {
+                record: record.clone(),
+                ..Default::default()
+            },
+        )
+        .unwrap();
     for (i, res) in r.iter().enumerate() {
         assert_eq!(res.trace.is_some(), record[i]);
         if let Some(t) = &res.trace {
@@ -171,7 +220,17 @@ fn early_stop_ends_episodes_whose_outcome_is_decided() {
     let id = register_box(&mut e, "box", [0.03, 0.03, 0.03]);
     let parked = parked_command();
     let ep = episode(id, parked, vec![parked; 30]);
-    let stopped = e.rollout(&[ep.clone()], &RolloutOptions { early_stop: true, ..Default::default() }).unwrap().pop().unwrap();
+    let stopped = e
+        .rollout(
+            std::slice::from_ref(&ep),
+            &RolloutOptions {
+                early_stop: true,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .pop()
+        .unwrap();
     let full = e.rollout(&[ep], &RolloutOptions::default()).unwrap().pop().unwrap();
     let c = e.config();
     assert_eq!(stopped.steps as usize, c.episode_steps(3));
@@ -182,7 +241,17 @@ fn early_stop_ends_episodes_whose_outcome_is_decided() {
     let mut e = engine("{}");
     let id = register_box(&mut e, "box", [0.03, 0.03, 0.03]);
     let ep = episode(id, parked, vec![parked; 30]);
-    let r = e.rollout(&[ep], &RolloutOptions { early_stop: true, ..Default::default() }).unwrap().pop().unwrap();
+    let r = e
+        .rollout(
+            &[ep],
+            &RolloutOptions {
+                early_stop: true,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .pop()
+        .unwrap();
     assert_eq!(r.steps as usize, c.episode_steps(30));
 }
 
@@ -210,5 +279,9 @@ fn memory_stays_flat_over_ten_thousand_episodes() {
     }
     let after = rss_kib();
     println!("RSS before {before} KiB, after 10,000 more episodes {after} KiB");
-    assert!(after < before + 20 * 1024, "RSS grew by {} KiB over 10,000 episodes", after.saturating_sub(before));
+    assert!(
+        after < before + 20 * 1024,
+        "RSS grew by {} KiB over 10,000 episodes",
+        after.saturating_sub(before)
+    );
 }

@@ -36,7 +36,10 @@ static GLOBAL: Counting = Counting;
 
 /// Registers a built-in object (assets/objects/meshdata/NAME/coacd pieces). Returns its id.
 fn register_builtin(e: &mut Engine, name: &str) -> usize {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/objects/meshdata").join(name).join("coacd");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/objects/meshdata")
+        .join(name)
+        .join("coacd");
     let mut pieces: Vec<Vec<Point3<f64>>> = Vec::new();
     for k in 0.. {
         let p = dir.join(format!("coacd_convex_piece_{k}.obj"));
@@ -55,7 +58,11 @@ fn one_cache_entry_holds_about_warmup_entry_bytes() {
     // Live heap bytes kept by the cache per warm-up (everything else of an episode is freed when it
     // ends). The built-in mug is the largest built-in object (22 convex pieces).
     let mut e = engine("{}");
-    let ids = [register_box(&mut e, "box", [0.03; 3]), register_builtin(&mut e, "bottle"), register_builtin(&mut e, "mug")];
+    let ids = [
+        register_box(&mut e, "box", [0.03; 3]),
+        register_builtin(&mut e, "bottle"),
+        register_builtin(&mut e, "mug"),
+    ];
     let ep = |id, k: usize| {
         let mut start = parked_command();
         start[0] = 0.001 * k as f64;
@@ -68,11 +75,14 @@ fn one_cache_entry_holds_about_warmup_entry_bytes() {
     for (name, id) in ["box", "bottle", "mug"].into_iter().zip(ids) {
         let before = LIVE.load(Ordering::SeqCst);
         let k = 4;
-        e.observe(&(0..k).map(|i| ep(id, i)).collect::<Vec<_>>(), Some(1)).unwrap();
+        e.observe(&(0..k).map(|i| ep(id, i)).collect::<Vec<_>>(), Some(1))
+            .unwrap();
         let per_entry = (LIVE.load(Ordering::SeqCst) - before) / k as isize;
         println!("{name}: {per_entry} bytes per warm-up cache entry");
-        assert!(per_entry > 0 && (per_entry as usize) < WARMUP_ENTRY_BYTES, "{name}: {per_entry} bytes per entry");
+        assert!(
+            per_entry > 0 && (per_entry as usize) < WARMUP_ENTRY_BYTES,
+            "{name}: {per_entry} bytes per entry"
+        );
         e.clear_warmup_cache();
     }
 }
-

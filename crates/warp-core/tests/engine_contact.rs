@@ -64,19 +64,32 @@ fn step_world(w: &mut PhysicsWorld, hook: Option<&HandObjectFriction>) {
 }
 
 /// [`squeeze`] with the friction-anchor hook of `warp_core::anchors` on the box's contacts when given.
-fn squeeze_with(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armature: f32, seconds: f32, anchors: Option<&HandObjectFriction>) -> Squeeze {
+fn squeeze_with(
+    template: &SceneTemplate,
+    force: f32,
+    pad_mass: f32,
+    pad_armature: f32,
+    seconds: f32,
+    anchors: Option<&HandObjectFriction>,
+) -> Squeeze {
     let params = *template.integration_parameters();
     let mut w = PhysicsWorld::new();
     w.gravity = Vector::new(0.0, 0.0, -9.81);
     w.integration_parameters = params;
     let rule = CoefficientCombineRule::Max;
     let (bx, _) = w.insert(
-        RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, 1.0)).can_sleep(false),
+        RigidBodyBuilder::dynamic()
+            .translation(Vector::new(0.0, 0.0, 1.0))
+            .can_sleep(false),
         ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF)
             .mass(BOX_MASS)
             .friction(20.0)
             .friction_combine_rule(rule)
-            .active_hooks(if anchors.is_some() { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() }),
+            .active_hooks(if anchors.is_some() {
+                ActiveHooks::MODIFY_SOLVER_CONTACTS
+            } else {
+                ActiveHooks::empty()
+            }),
     );
     let mut pads = Vec::new();
     for side in [-1.0f32, 1.0] {
@@ -85,8 +98,14 @@ fn squeeze_with(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armatur
         let start = side * (BOX_HALF + PAD_HALF[0]);
         let root = w.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(start, 0.0, 1.0)));
         let (pad, pad_collider) = w.insert(
-            RigidBodyBuilder::dynamic().translation(Vector::new(start, 0.0, 1.0)).gravity_scale(0.0).can_sleep(false),
-            ColliderBuilder::cuboid(PAD_HALF[0], PAD_HALF[1], PAD_HALF[2]).mass(pad_mass).friction(1.0).friction_combine_rule(rule),
+            RigidBodyBuilder::dynamic()
+                .translation(Vector::new(start, 0.0, 1.0))
+                .gravity_scale(0.0)
+                .can_sleep(false),
+            ColliderBuilder::cuboid(PAD_HALF[0], PAD_HALF[1], PAD_HALF[2])
+                .mass(pad_mass)
+                .friction(1.0)
+                .friction_combine_rule(rule),
         );
         let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_PRISMATIC_AXES)
             .motor_model(JointAxis::LinX, MotorModel::ForceBased)
@@ -120,7 +139,11 @@ fn squeeze_with(template: &SceneTemplate, force: f32, pad_mass: f32, pad_armatur
     }
     let t = w.bodies[bx].translation();
     let moved = ((t.x as f64).powi(2) + (t.y as f64).powi(2) + (t.z as f64 - 1.0).powi(2)).sqrt();
-    Squeeze { penetration, slip: z_half - t.z as f64, moved }
+    Squeeze {
+        penetration,
+        slip: z_half - t.z as f64,
+        moved,
+    }
 }
 
 #[test]
@@ -132,9 +155,21 @@ fn squeezed_20g_box_is_held_and_finger_pads_sink_at_most_1mm() {
     for force in [2.0, 10.0] {
         for (what, mass, arm) in [("finger pads", LIGHT_PAD_MASS, armature), ("1 kg pads", PAD_MASS, 0.0)] {
             let s = squeeze(e.template(), force, mass, arm, 1.0);
-            println!("squeeze {force:>4} N, {what}: penetration {:.4} mm, box slip over 0.5 s {:.4} mm", s.penetration * 1e3, s.slip * 1e3);
-            assert!(s.penetration <= 1e-3, "{force} N squeeze, {what}: pads sink {:.3} mm into the box (limit 1 mm)", s.penetration * 1e3);
-            assert!(s.slip.abs() < 1e-4, "{force} N squeeze, {what}: the box slid {:.3} mm in 0.5 s (friction 20 must hold 0.2 N)", s.slip * 1e3);
+            println!(
+                "squeeze {force:>4} N, {what}: penetration {:.4} mm, box slip over 0.5 s {:.4} mm",
+                s.penetration * 1e3,
+                s.slip * 1e3
+            );
+            assert!(
+                s.penetration <= 1e-3,
+                "{force} N squeeze, {what}: pads sink {:.3} mm into the box (limit 1 mm)",
+                s.penetration * 1e3
+            );
+            assert!(
+                s.slip.abs() < 1e-4,
+                "{force} N squeeze, {what}: the box slid {:.3} mm in 0.5 s (friction 20 must hold 0.2 N)",
+                s.slip * 1e3
+            );
         }
     }
 }
@@ -170,9 +205,18 @@ fn squeezes_beyond_the_contact_force_capacity_push_through() {
     let above = squeeze(e.template(), 2.0 * cap, PAD_MASS, 0.0, 1.0);
     println!(
         "at {:.1} N: penetration {:.2} mm; at {:.1} N: penetration {:.2} mm, box moved {:.3} m",
-        0.5 * cap, below.penetration * 1e3, 2.0 * cap, above.penetration * 1e3, above.moved
+        0.5 * cap,
+        below.penetration * 1e3,
+        2.0 * cap,
+        above.penetration * 1e3,
+        above.moved
     );
-    assert!(above.penetration > 5e-3 || above.moved > 0.01, "{:.2} mm / {:.3} m at twice the capacity", above.penetration * 1e3, above.moved);
+    assert!(
+        above.penetration > 5e-3 || above.moved > 0.01,
+        "{:.2} mm / {:.3} m at twice the capacity",
+        above.penetration * 1e3,
+        above.moved
+    );
 }
 
 #[test]
@@ -187,7 +231,9 @@ fn the_contact_config_reaches_rapiers_integration_parameters() {
     let p = e.template().integration_parameters();
     assert!(!p.friction_in_bias_pass && p.friction_model == FrictionModel::Coulomb);
     assert_eq!(p.normalized_max_corrective_velocity, 0.3);
-    let err = TaskConfig::from_json(r#"{"contact": {"friction_model": "anisotropic"}}"#).unwrap_err().to_string();
+    let err = TaskConfig::from_json(r#"{"contact": {"friction_model": "anisotropic"}}"#)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("friction_model") || err.contains("anisotropic"), "{err}");
 }
 
@@ -202,7 +248,11 @@ fn rapier_default_contacts_are_softer_than_ours() {
     let ours = engine_common::engine("{}");
     let s_soft = squeeze(soft.template(), 10.0, PAD_MASS, 0.0, 1.0);
     let s_ours = squeeze(ours.template(), 10.0, PAD_MASS, 0.0, 1.0);
-    println!("10 N: rapier defaults {:.3} mm, ours {:.3} mm", s_soft.penetration * 1e3, s_ours.penetration * 1e3);
+    println!(
+        "10 N: rapier defaults {:.3} mm, ours {:.3} mm",
+        s_soft.penetration * 1e3,
+        s_ours.penetration * 1e3
+    );
     assert!(s_soft.penetration > 2.0 * s_ours.penetration);
 }
 
@@ -215,10 +265,25 @@ fn bare_finger_links_sink_deeper() {
     let heavy = squeeze(e.template(), 10.0, PAD_MASS, 0.0, 1.0);
     let bare = squeeze(e.template(), 10.0, LIGHT_PAD_MASS, 0.0, 1.0);
     let engine = engine_common::engine(r#"{"profile": "challenge"}"#);
-    let armed = squeeze(engine.template(), 10.0, LIGHT_PAD_MASS, finger_pad_armature(engine.config()), 1.0);
-    println!("10 N: 1 kg pads {:.3} mm, bare 5 g pads {:.3} mm, 5 g pads with the engine's finger armature {:.3} mm", heavy.penetration * 1e3, bare.penetration * 1e3, armed.penetration * 1e3);
+    let armed = squeeze(
+        engine.template(),
+        10.0,
+        LIGHT_PAD_MASS,
+        finger_pad_armature(engine.config()),
+        1.0,
+    );
+    println!(
+        "10 N: 1 kg pads {:.3} mm, bare 5 g pads {:.3} mm, 5 g pads with the engine's finger armature {:.3} mm",
+        heavy.penetration * 1e3,
+        bare.penetration * 1e3,
+        armed.penetration * 1e3
+    );
     assert!(bare.penetration > heavy.penetration && bare.penetration > armed.penetration);
-    assert!(bare.penetration < 2e-2, "5 g pads sink {:.2} mm", bare.penetration * 1e3);
+    assert!(
+        bare.penetration < 2e-2,
+        "5 g pads sink {:.2} mm",
+        bare.penetration * 1e3
+    );
 }
 
 /// How far a 20 g box resting on a fixed table (friction 1, rule Max) slides while pressed down with `press`
@@ -232,11 +297,18 @@ fn pushed_box_slide(template: &SceneTemplate, press: f32, push: f32, half: f32) 
     let rule = CoefficientCombineRule::Max;
     w.insert(
         RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -0.1)),
-        ColliderBuilder::cuboid(0.5, 0.5, 0.1).friction(1.0).friction_combine_rule(rule),
+        ColliderBuilder::cuboid(0.5, 0.5, 0.1)
+            .friction(1.0)
+            .friction_combine_rule(rule),
     );
     let (bx, _) = w.insert(
-        RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, BOX_HALF)).can_sleep(false),
-        ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF).mass(BOX_MASS).friction(1.0).friction_combine_rule(rule),
+        RigidBodyBuilder::dynamic()
+            .translation(Vector::new(0.0, 0.0, BOX_HALF))
+            .can_sleep(false),
+        ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF)
+            .mass(BOX_MASS)
+            .friction(1.0)
+            .friction_combine_rule(rule),
     );
     let settle = (0.5 / params.dt).round() as usize;
     for _ in 0..settle {
@@ -262,26 +334,49 @@ fn friction_sticks_inside_its_cone() {
     let e = engine_common::engine("{}");
     let stuck = pushed_box_slide(e.template(), 2.0, 1.0, 0.25);
     let slides = pushed_box_slide(e.template(), 2.0, 3.3, 0.25);
-    println!("pushed at half the friction limit: {:.5} mm in 0.25 s; at 1.5x: {:.1} mm", stuck * 1e3, slides * 1e3);
-    assert!(stuck.abs() < 1e-5, "the box crept {:.4} mm in 0.25 s inside the friction cone", stuck * 1e3);
+    println!(
+        "pushed at half the friction limit: {:.5} mm in 0.25 s; at 1.5x: {:.1} mm",
+        stuck * 1e3,
+        slides * 1e3
+    );
+    assert!(
+        stuck.abs() < 1e-5,
+        "the box crept {:.4} mm in 0.25 s inside the friction cone",
+        stuck * 1e3
+    );
     // 1.1 N net on 20 g: 55 m/s², about 1 m/s after the first 0.25 s
-    assert!(slides > 0.1, "the box moved only {:.3} mm beyond the friction limit", slides * 1e3);
+    assert!(
+        slides > 0.1,
+        "the box moved only {:.3} mm beyond the friction limit",
+        slides * 1e3
+    );
 }
 
 /// A world with gravity and `params`: a 50 kg plate floating without gravity (so that a body on it makes a
 /// dynamic–dynamic pair, like a hand–object contact) and a 20 g body of `shape` (friction 1) resting on it,
 /// its rotations locked if asked, its contacts through the friction hook if `hooked`. Returns (world,
 /// plate, body).
-fn on_floating_plate(params: IntegrationParameters, shape: ColliderBuilder, lock_rotations: bool, hooked: bool) -> (PhysicsWorld, RigidBodyHandle, RigidBodyHandle) {
+fn on_floating_plate(
+    params: IntegrationParameters,
+    shape: ColliderBuilder,
+    lock_rotations: bool,
+    hooked: bool,
+) -> (PhysicsWorld, RigidBodyHandle, RigidBodyHandle) {
     let mut w = PhysicsWorld::new();
     w.gravity = Vector::new(0.0, 0.0, -9.81);
     w.integration_parameters = params;
-    let hooks = if hooked { ActiveHooks::MODIFY_SOLVER_CONTACTS } else { ActiveHooks::empty() };
+    let hooks = if hooked {
+        ActiveHooks::MODIFY_SOLVER_CONTACTS
+    } else {
+        ActiveHooks::empty()
+    };
     let (plate, _) = w.insert(
         RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false),
         ColliderBuilder::cuboid(0.1, 0.1, 0.01).mass(50.0).friction(1.0),
     );
-    let mut body = RigidBodyBuilder::dynamic().translation(Vector::new(0.0, 0.0, 0.01 + BOX_HALF)).can_sleep(false);
+    let mut body = RigidBodyBuilder::dynamic()
+        .translation(Vector::new(0.0, 0.0, 0.01 + BOX_HALF))
+        .can_sleep(false);
     if lock_rotations {
         body = body.lock_rotations();
     }
@@ -296,7 +391,12 @@ fn on_floating_plate(params: IntegrationParameters, shape: ColliderBuilder, lock
 fn drift_after_nudge(anchors: Option<&HandObjectFriction>, steps: usize) -> (f64, Option<(usize, usize)>) {
     let e = engine_common::engine("{}");
     let box_shape = ColliderBuilder::cuboid(BOX_HALF, BOX_HALF, BOX_HALF);
-    let (mut w, _, bx) = on_floating_plate(*e.template().integration_parameters(), box_shape, false, anchors.is_some());
+    let (mut w, _, bx) = on_floating_plate(
+        *e.template().integration_parameters(),
+        box_shape,
+        false,
+        anchors.is_some(),
+    );
     let step = |w: &mut PhysicsWorld| step_world(w, anchors);
     for _ in 0..60 {
         step(&mut w);
@@ -308,7 +408,10 @@ fn drift_after_nudge(anchors: Option<&HandObjectFriction>, steps: usize) -> (f64
     for _ in 0..steps {
         step(&mut w);
     }
-    ((w.bodies[bx].translation().y as f64) - rest, anchors.map(HandObjectFriction::last_step_counts))
+    (
+        (w.bodies[bx].translation().y as f64) - rest,
+        anchors.map(HandObjectFriction::last_step_counts),
+    )
 }
 
 #[test]
@@ -316,18 +419,30 @@ fn friction_anchors_pull_a_sticking_contact_back_to_its_material_points() {
     // Without anchors rapier's friction keeps the box where it was put (its points are refreshed every step).
     let e = engine_common::engine("{}");
     let (plain, _) = drift_after_nudge(None, 30);
-    assert!((plain - 1e-3).abs() < 1e-4, "no anchors: {plain:.5} m from rest (1 mm nudge kept)");
+    assert!(
+        (plain - 1e-3).abs() < 1e-4,
+        "no anchors: {plain:.5} m from rest (1 mm nudge kept)"
+    );
     // With anchors the friction rows pull the stored material points together: the nudge is undone.
     let h = HandObjectFriction::anchors(0.025, 0.99, e.config().timing.physics_dt);
     let (anchored, counts) = drift_after_nudge(Some(&h), 30);
     println!("1 mm nudge: {plain:.5} m without anchors, {anchored:.5} m with; hook counts {counts:?}");
-    assert!(anchored.abs() < 2e-4, "anchors: {anchored:.5} m from rest after the 1 mm nudge");
+    assert!(
+        anchored.abs() < 2e-4,
+        "anchors: {anchored:.5} m from rest after the 1 mm nudge"
+    );
     let (kept, renewed) = counts.unwrap();
-    assert!(kept >= 4 && renewed == 0, "a resting box keeps its 4 anchors ({kept} kept, {renewed} renewed)");
+    assert!(
+        kept >= 4 && renewed == 0,
+        "a resting box keeps its 4 anchors ({kept} kept, {renewed} renewed)"
+    );
     // A nudge beyond the break distance re-anchors: the box stays where it was put.
     let far = HandObjectFriction::anchors(5e-4, 0.99, e.config().timing.physics_dt);
     let (broken, _) = drift_after_nudge(Some(&far), 30);
-    assert!((broken - 1e-3).abs() < 1e-4, "break distance 0.5 mm: {broken:.5} m from rest");
+    assert!(
+        (broken - 1e-3).abs() < 1e-4,
+        "break distance 0.5 mm: {broken:.5} m from rest"
+    );
 }
 
 #[test]
@@ -367,8 +482,15 @@ fn friction_creep_slides_a_loaded_contact_at_r_times_its_friction_force() {
     let anchored = run(Some(&HandObjectFriction::anchors(0.025, 0.99, dt)));
     let r = 0.05;
     let creep = run(Some(&HandObjectFriction::creep(r, dt)));
-    println!("under 0.1 N: rapier {plain:.2e} m/s, anchors {anchored:.2e} m/s, creep R = {r}: {creep:.4} m/s (R × F = {:.4})", r * 0.1);
+    println!(
+        "under 0.1 N: rapier {plain:.2e} m/s, anchors {anchored:.2e} m/s, creep R = {r}: {creep:.4} m/s (R × F = {:.4})",
+        r * 0.1
+    );
     assert!(plain.abs() < 0.05 * r * 0.1, "rapier's friction alone: {plain:.2e} m/s");
     assert!(anchored.abs() < 0.05 * r * 0.1, "anchors: {anchored:.2e} m/s");
-    assert!((creep - r * 0.1).abs() < 0.3 * r * 0.1, "creep speed {creep:.4} m/s, expected ≈ {:.4} along the push", r * 0.1);
+    assert!(
+        (creep - r * 0.1).abs() < 0.3 * r * 0.1,
+        "creep speed {creep:.4} m/s, expected ≈ {:.4} along the push",
+        r * 0.1
+    );
 }

@@ -11,7 +11,16 @@ use warp_core::rollout::{RolloutOptions, Status};
 use warp_core::scene::{ObjectParams, Scene};
 
 fn record_one(e: &warp_core::rollout::Engine, ep: warp_core::rollout::Episode) -> warp_core::rollout::EpisodeResult {
-    let mut r = e.rollout(&[ep], &RolloutOptions { record: vec![true], num_threads: Some(1), ..Default::default() }).unwrap();
+    let mut r = e
+        .rollout(
+            &[ep],
+            &RolloutOptions {
+                record: vec![true],
+                num_threads: Some(1),
+                ..Default::default()
+            },
+        )
+        .unwrap();
     let r = r.pop().unwrap();
     assert_eq!(r.status, Status::Ok, "{}", r.status_reason);
     r
@@ -31,9 +40,22 @@ fn a_box_settles_on_the_table_top() {
         assert_eq!(r.status, Status::Ok, "{}", r.status_reason);
         let top = e.config().scene.table_top();
         // It spawned 5 mm up (task-spec §5.3) and fell: it rests on the top within 0.5 mm, centred, level.
-        assert!((r.settled_pos[2] - (top + half_height)).abs() < 5e-4, "settled at {:?}", r.settled_pos);
-        assert!(r.settled_pos[0].abs() < 1e-3 && r.settled_pos[1].abs() < 1e-3, "{:?}", r.settled_pos);
-        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.obj_pose0[6], r.obj_pose0[3], r.obj_pose0[4], r.obj_pose0[5]));
+        assert!(
+            (r.settled_pos[2] - (top + half_height)).abs() < 5e-4,
+            "settled at {:?}",
+            r.settled_pos
+        );
+        assert!(
+            r.settled_pos[0].abs() < 1e-3 && r.settled_pos[1].abs() < 1e-3,
+            "{:?}",
+            r.settled_pos
+        );
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            r.obj_pose0[6],
+            r.obj_pose0[3],
+            r.obj_pose0[4],
+            r.obj_pose0[5],
+        ));
         let expect = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rotation));
         assert!(q.angle_to(&expect) < 1e-3, "tilted by {} rad", q.angle_to(&expect));
     }
@@ -47,9 +69,20 @@ fn the_object_spawns_clearance_above_the_table() {
     let tpl = e.template();
     let mut s = Scene::new(tpl, &tpl.joint_targets(&parked_command()));
     let r = *Rotation3::from_euler_angles(0.3, 0.2, 0.1).matrix();
-    let pose = s.place_object(&shape, &r, &ObjectParams { scale: 1.5, mass: 0.02, friction: 20.0 });
+    let pose = s.place_object(
+        &shape,
+        &r,
+        &ObjectParams {
+            scale: 1.5,
+            mass: 0.02,
+            friction: 20.0,
+        },
+    );
     // Independent min z: the lowest rotated, scaled corner.
-    let min_z = box_corners([0.0; 3], [0.03, 0.03, 0.02]).iter().map(|p| (r * p.coords).z * 1.5).fold(f64::INFINITY, f64::min);
+    let min_z = box_corners([0.0; 3], [0.03, 0.03, 0.02])
+        .iter()
+        .map(|p| (r * p.coords).z * 1.5)
+        .fold(f64::INFINITY, f64::min);
     let expect = 0.6 - min_z + 0.005;
     assert!((pose.translation.z - expect).abs() < 1e-12);
     assert!((s.object_pose().translation.z - expect).abs() < 1e-6);
@@ -72,8 +105,8 @@ fn free_space_plan() -> ([f64; 12], Vec<[f64; 12]>) {
         c[5] += 0.02 * t;
         c[6] = (0.03 * t).min(1.2);
         c[7] = 0.29 + (0.005 * t).min(0.2);
-        for f in 8..12 {
-            c[f] = (0.04 * t).min(1.4);
+        for finger in &mut c[8..12] {
+            *finger = (0.04 * t).min(1.4);
         }
         plan.push(c);
     }
@@ -106,7 +139,10 @@ fn the_hand_tracks_wrist_and_finger_targets_in_free_space() {
         n += 1.0;
     }
     let (lin, ang, finger) = (lin / (3.0 * n), ang / (3.0 * n), finger / (11.0 * n));
-    println!("mean |q − q*| at control steps: wrist {:.2e} m, {:.2e} rad; fingers {:.2e} rad", lin, ang, finger);
+    println!(
+        "mean |q − q*| at control steps: wrist {:.2e} m, {:.2e} rad; fingers {:.2e} rad",
+        lin, ang, finger
+    );
     // Isaac achieved 0.1 mm / 0.002 rad on the wrist and 0.002–0.007 rad on free fingers (task-spec §3.3).
     assert!(lin < 1e-4, "wrist position error {lin:.2e} m");
     assert!(ang < 2e-3, "wrist angle error {ang:.2e} rad");
@@ -116,9 +152,17 @@ fn the_hand_tracks_wrist_and_finger_targets_in_free_space() {
     let cmd = plan.last().unwrap();
     for (j, joint) in hand.joints.iter().enumerate() {
         if let JointCommand::Coupled { joint: driver, ratio } = joint.command {
-            let JointCommand::Action(slot) = hand.joints[driver].command else { unreachable!() };
+            let JointCommand::Action(slot) = hand.joints[driver].command else {
+                unreachable!()
+            };
             let expect = (ratio * cmd[slot]).clamp(joint.lower, joint.upper);
-            assert!((last[j] - expect).abs() < 2e-3, "{}: {} vs {ratio} × {} = {expect}", joint.name, last[j], cmd[slot]);
+            assert!(
+                (last[j] - expect).abs() < 2e-3,
+                "{}: {} vs {ratio} × {} = {expect}",
+                joint.name,
+                last[j],
+                cmd[slot]
+            );
         }
     }
 }
@@ -131,7 +175,15 @@ fn simulated_link_poses_match_the_hand_models_kinematics() {
     let (reset, plan) = free_space_plan();
     let tpl = e.template();
     let mut s = Scene::new(tpl, &tpl.joint_targets(&reset));
-    s.place_object(&shape, &Matrix3::identity(), &ObjectParams { scale: 1.0, mass: 0.02, friction: 20.0 });
+    s.place_object(
+        &shape,
+        &Matrix3::identity(),
+        &ObjectParams {
+            scale: 1.0,
+            mass: 0.02,
+            friction: 20.0,
+        },
+    );
     for c in &plan[..20] {
         s.set_targets(&tpl.joint_targets(c));
         for _ in 0..6 {
@@ -139,13 +191,21 @@ fn simulated_link_poses_match_the_hand_models_kinematics() {
         }
     }
     let q = s.joint_positions();
-    let root = Isometry3::from_parts(Translation3::from(Vector3::from(e.config().scene.hand_root)), UnitQuaternion::identity());
+    let root = Isometry3::from_parts(
+        Translation3::from(Vector3::from(e.config().scene.hand_root)),
+        UnitQuaternion::identity(),
+    );
     let fk = e.hand().link_poses(&q, root);
     for (l, pose) in fk.iter().enumerate() {
         let sim = s.link_pose(l);
         let dp = (sim.translation.vector - pose.translation.vector).norm();
         let da = sim.rotation.angle_to(&pose.rotation);
-        assert!(dp < 2e-5 && da < 1e-4, "link {} ({}): {dp:.2e} m, {da:.2e} rad", l, e.hand().links[l].name);
+        assert!(
+            dp < 2e-5 && da < 1e-4,
+            "link {} ({}): {dp:.2e} m, {da:.2e} rad",
+            l,
+            e.hand().links[l].name
+        );
     }
     // The palm pose reported to the policy is the base link's (hand base origin = command + (0, 0, 0.6025)).
     let palm = s.palm_pose();
@@ -165,7 +225,15 @@ fn the_hand_passes_through_the_table() {
     start[0] = 0.3;
     start[2] = 0.05;
     let mut s = Scene::new(tpl, &tpl.joint_targets(&start));
-    s.place_object(&shape, &Matrix3::identity(), &ObjectParams { scale: 1.0, mass: 0.02, friction: 20.0 });
+    s.place_object(
+        &shape,
+        &Matrix3::identity(),
+        &ObjectParams {
+            scale: 1.0,
+            mass: 0.02,
+            friction: 20.0,
+        },
+    );
     let mut worst: f64 = 0.0;
     for k in 1..=30 {
         let mut c = start;
@@ -179,7 +247,11 @@ fn the_hand_passes_through_the_table() {
         let w = s.world();
         for &h in s.hand_colliders() {
             for pair in w.narrow_phase.contact_pairs_with(h) {
-                let other = if pair.collider1 == h { pair.collider2 } else { pair.collider1 };
+                let other = if pair.collider1 == h {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
                 assert!(!s.hand_colliders().contains(&other), "hand–hand contact pair");
                 let (_, obj) = s.object_handles().unwrap();
                 assert!(obj.contains(&other), "hand collider paired with a non-object collider");
@@ -206,7 +278,9 @@ fn object_hulls_are_the_simulated_pieces_within_the_budget() {
             Point3::new(r * (golden * i as f64).cos(), r * (golden * i as f64).sin(), z)
         })
         .collect();
-    let id = e.register_object("box+ball", &[corners.clone(), sphere.clone()], &corners).unwrap();
+    let id = e
+        .register_object("box+ball", &[corners.clone(), sphere.clone()], &corners)
+        .unwrap();
     let hulls = e.object_hulls(id).unwrap();
     assert_eq!(hulls.len(), 2);
     // a piece within the budget comes back as its own hull: the box's 8 corners
@@ -229,7 +303,15 @@ fn spin_after_one_step(config: &str, spin: f32) -> (f32, f32) {
     let shape = e.objects().get(id, "object_id").unwrap().clone();
     let tpl = e.template();
     let mut s = Scene::new(tpl, &tpl.joint_targets(&parked_command()));
-    s.place_object(&shape, &Matrix3::identity(), &ObjectParams { scale: 1.0, mass: 0.02, friction: 20.0 });
+    s.place_object(
+        &shape,
+        &Matrix3::identity(),
+        &ObjectParams {
+            scale: 1.0,
+            mass: 0.02,
+            friction: 20.0,
+        },
+    );
     let (body, _) = s.object_handles().unwrap();
     let rb = &mut s.world_mut().bodies[body];
     let damping = rb.angular_damping();
@@ -244,7 +326,10 @@ fn the_challenge_object_has_isaacs_asset_damping_and_spin_cap() {
     // (Spins stay below 90 rad/s: rapier itself limits a body's rotation to π/4 per 1/120 s step, 94 rad/s.)
     let (damping, w) = spin_after_one_step(r#"{"profile": "challenge"}"#, 85.0);
     assert_eq!(damping, 0.5);
-    assert!((w - 64.0).abs() < 1e-3, "challenge: {w} rad/s after an 85 rad/s spin (cap 64)");
+    assert!(
+        (w - 64.0).abs() < 1e-3,
+        "challenge: {w} rad/s after an 85 rad/s spin (cap 64)"
+    );
     // Below the cap one step decays the spin by the damping, 1/(1 + c·dt) (rapier's implicit damping).
     let (_, w) = spin_after_one_step(r#"{"profile": "challenge"}"#, 10.0);
     let expect = 10.0 / (1.0 + 0.5 / 120.0);
@@ -253,9 +338,15 @@ fn the_challenge_object_has_isaacs_asset_damping_and_spin_cap() {
     let (damping, w) = spin_after_one_step("{}", 85.0);
     assert_eq!(damping, 0.0);
     assert!((w - 85.0).abs() < 0.1, "physical: {w} rad/s");
-    let (_, w) = spin_after_one_step(r#"{"profile": "challenge", "quirks": {"object_asset_damping": false}}"#, 85.0);
+    let (_, w) = spin_after_one_step(
+        r#"{"profile": "challenge", "quirks": {"object_asset_damping": false}}"#,
+        85.0,
+    );
     assert!((w - 85.0).abs() < 0.1, "quirk off: {w} rad/s");
-    let (_, w) = spin_after_one_step(r#"{"profile": "challenge", "object": {"max_angular_velocity": 70}}"#, 85.0);
+    let (_, w) = spin_after_one_step(
+        r#"{"profile": "challenge", "object": {"max_angular_velocity": 70}}"#,
+        85.0,
+    );
     assert!((w - 70.0).abs() < 1e-3, "cap 70: {w} rad/s");
 }
 
@@ -267,5 +358,10 @@ fn the_challenge_makes_contacts_within_both_shapes_offsets() {
     let d = |e: &warp_core::rollout::Engine| e.template().integration_parameters().normalized_prediction_distance;
     assert_eq!(d(&physical), 0.002);
     assert_eq!(d(&challenge), 0.004);
-    assert_eq!(d(&engine(r#"{"profile": "challenge", "quirks": {"contact_offset_per_shape": false}}"#)), 0.002);
+    assert_eq!(
+        d(&engine(
+            r#"{"profile": "challenge", "quirks": {"contact_offset_per_shape": false}}"#
+        )),
+        0.002
+    );
 }

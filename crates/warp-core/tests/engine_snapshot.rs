@@ -7,7 +7,6 @@ mod engine_common;
 use engine_common::*;
 use warp_core::rollout::{Episode, EpisodeResult, RolloutOptions};
 
-
 fn all_bits(r: &[EpisodeResult]) -> Vec<Vec<u64>> {
     r.iter().map(bits).collect()
 }
@@ -29,7 +28,10 @@ fn push(start: [f64; 12], frames: usize, close: f64) -> Vec<[f64; 12]> {
 /// the warm-up so the cached world holds hand–object contacts), some sharing a warm-up with different plans.
 fn batch(id: usize) -> Vec<Episode> {
     let mut out = Vec::new();
-    for (i, &(x, y)) in [(-0.02, 0.25), (0.015, 0.25), (0.0, 0.04), (0.01, 0.035)].iter().enumerate() {
+    for (i, &(x, y)) in [(-0.02, 0.25), (0.015, 0.25), (0.0, 0.04), (0.01, 0.035)]
+        .iter()
+        .enumerate()
+    {
         let mut start = parked_command();
         start[0] = x;
         start[1] = y;
@@ -45,7 +47,11 @@ fn batch(id: usize) -> Vec<Episode> {
 }
 
 fn recorded(n: usize, early_stop: bool) -> RolloutOptions {
-    RolloutOptions { record: vec![true; n], early_stop, num_threads: Some(2) }
+    RolloutOptions {
+        record: vec![true; n],
+        early_stop,
+        num_threads: Some(2),
+    }
 }
 
 #[test]
@@ -61,24 +67,53 @@ fn episodes_continued_from_cached_warmups_are_bitwise_those_from_scratch() {
         let mut scratch = engine(cfg);
         scratch.set_warmup_cache(0);
         let mut cached = engine(cfg);
-        let (a, b) = (register_box(&mut scratch, "box", [0.03; 3]), register_box(&mut cached, "box", [0.03; 3]));
+        let (a, b) = (
+            register_box(&mut scratch, "box", [0.03; 3]),
+            register_box(&mut cached, "box", [0.03; 3]),
+        );
         let (eps, eps_c) = (batch(a), batch(b));
         let n = eps.len();
 
         let want_obs = scratch.observe(&eps, Some(2)).unwrap();
         let want = scratch.rollout(&eps, &recorded(n, false)).unwrap();
         let want_stop = scratch.rollout(&eps, &recorded(n, true)).unwrap();
-        assert_eq!(scratch.warmup_cache_stats().misses, 0, "{cfg}: capacity 0 simulates from scratch");
+        assert_eq!(
+            scratch.warmup_cache_stats().misses,
+            0,
+            "{cfg}: capacity 0 simulates from scratch"
+        );
         // The warm-ups held hand–object contact in half the episodes (the snapshot's contacts matter).
-        let touching = want.iter().filter(|r| r.trace.as_ref().unwrap().contact[0][0] > 0.0).count();
-        assert!(touching >= 4, "{cfg}: only {touching} warm-ups end with hand–object contact");
+        let touching = want
+            .iter()
+            .filter(|r| r.trace.as_ref().unwrap().contact[0][0] > 0.0)
+            .count();
+        assert!(
+            touching >= 4,
+            "{cfg}: only {touching} warm-ups end with hand–object contact"
+        );
 
         // observe (simulates the 4 warm-ups), then rollout from the cached worlds, as training does.
-        assert_eq!(all_bits(&cached.observe(&eps_c, Some(2)).unwrap()), all_bits(&want_obs), "{cfg}: observe");
+        assert_eq!(
+            all_bits(&cached.observe(&eps_c, Some(2)).unwrap()),
+            all_bits(&want_obs),
+            "{cfg}: observe"
+        );
         let s = cached.warmup_cache_stats();
-        assert_eq!((s.misses, s.hits, s.entries), (4, 0, 4), "{cfg}: one warm-up per distinct episode start");
-        assert_eq!(all_bits(&cached.rollout(&eps_c, &recorded(n, false)).unwrap()), all_bits(&want), "{cfg}: rollout");
-        assert_eq!(all_bits(&cached.rollout(&eps_c, &recorded(n, true)).unwrap()), all_bits(&want_stop), "{cfg}: early stop");
+        assert_eq!(
+            (s.misses, s.hits, s.entries),
+            (4, 0, 4),
+            "{cfg}: one warm-up per distinct episode start"
+        );
+        assert_eq!(
+            all_bits(&cached.rollout(&eps_c, &recorded(n, false)).unwrap()),
+            all_bits(&want),
+            "{cfg}: rollout"
+        );
+        assert_eq!(
+            all_bits(&cached.rollout(&eps_c, &recorded(n, true)).unwrap()),
+            all_bits(&want_stop),
+            "{cfg}: early stop"
+        );
         // Other plans on the same warm-ups (a later training iteration), on one thread.
         let mut later = eps_c.clone();
         for ep in &mut later {
@@ -88,10 +123,21 @@ fn episodes_continued_from_cached_warmups_are_bitwise_those_from_scratch() {
         for ep in &mut later_scratch {
             ep.plan.reverse();
         }
-        let opts = RolloutOptions { num_threads: Some(1), ..recorded(n, false) };
-        assert_eq!(all_bits(&cached.rollout(&later, &opts).unwrap()), all_bits(&scratch.rollout(&later_scratch, &opts).unwrap()), "{cfg}: later");
+        let opts = RolloutOptions {
+            num_threads: Some(1),
+            ..recorded(n, false)
+        };
+        assert_eq!(
+            all_bits(&cached.rollout(&later, &opts).unwrap()),
+            all_bits(&scratch.rollout(&later_scratch, &opts).unwrap()),
+            "{cfg}: later"
+        );
         let s = cached.warmup_cache_stats();
-        assert_eq!((s.misses, s.hits), (4, 12), "{cfg}: every later call reused the 4 warm-ups");
+        assert_eq!(
+            (s.misses, s.hits),
+            (4, 12),
+            "{cfg}: every later call reused the 4 warm-ups"
+        );
     }
 }
 
@@ -100,7 +146,10 @@ fn observe_fills_a_bounded_lru_and_rollout_alone_does_not() {
     let mut scratch = engine("{}");
     scratch.set_warmup_cache(0);
     let mut e = engine("{}");
-    let (a, b) = (register_box(&mut scratch, "box", [0.03; 3]), register_box(&mut e, "box", [0.03; 3]));
+    let (a, b) = (
+        register_box(&mut scratch, "box", [0.03; 3]),
+        register_box(&mut e, "box", [0.03; 3]),
+    );
     // Three distinct warm-ups, one short plan each.
     let eps = |id| -> Vec<Episode> {
         (0..3)
@@ -116,7 +165,11 @@ fn observe_fills_a_bounded_lru_and_rollout_alone_does_not() {
     let want = all_bits(&scratch.rollout(&eps_a, &opts).unwrap());
     assert_eq!(all_bits(&e.rollout(&eps_b, &opts).unwrap()), want);
     let s = e.warmup_cache_stats();
-    assert_eq!((s.entries, s.misses, s.hits), (0, 3, 0), "a rollout alone caches nothing");
+    assert_eq!(
+        (s.entries, s.misses, s.hits),
+        (0, 3, 0),
+        "a rollout alone caches nothing"
+    );
 
     e.set_warmup_cache(2);
     e.observe(&eps_b, Some(1)).unwrap(); // one thread: warm-ups 0, 1, 2 in order, 0 evicted
@@ -149,11 +202,27 @@ fn a_warmup_that_diverged_is_reused_as_the_same_divergence() {
     let mut scratch = engine(cfg);
     scratch.set_warmup_cache(0);
     let mut cached = engine(cfg);
-    let (a, b) = (register_box(&mut scratch, "box", [0.03; 3]), register_box(&mut cached, "box", [0.03; 3]));
+    let (a, b) = (
+        register_box(&mut scratch, "box", [0.03; 3]),
+        register_box(&mut cached, "box", [0.03; 3]),
+    );
     let (eps, eps_c) = (batch(a)[..2].to_vec(), batch(b)[..2].to_vec());
     let want = scratch.rollout(&eps, &recorded(2, false)).unwrap();
-    assert!(want.iter().all(|r| r.status == warp_core::rollout::Status::Diverged && r.trace.is_none()));
-    assert_eq!(all_bits(&cached.observe(&eps_c, None).unwrap()), all_bits(&scratch.observe(&eps, None).unwrap()));
-    assert_eq!(all_bits(&cached.rollout(&eps_c, &recorded(2, false)).unwrap()), all_bits(&want));
-    assert_eq!(cached.warmup_cache_stats().hits, 1, "the diverged warm-up was cached and reused");
+    assert!(
+        want.iter()
+            .all(|r| r.status == warp_core::rollout::Status::Diverged && r.trace.is_none())
+    );
+    assert_eq!(
+        all_bits(&cached.observe(&eps_c, None).unwrap()),
+        all_bits(&scratch.observe(&eps, None).unwrap())
+    );
+    assert_eq!(
+        all_bits(&cached.rollout(&eps_c, &recorded(2, false)).unwrap()),
+        all_bits(&want)
+    );
+    assert_eq!(
+        cached.warmup_cache_stats().hits,
+        1,
+        "the diverged warm-up was cached and reused"
+    );
 }

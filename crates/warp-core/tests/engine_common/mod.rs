@@ -22,7 +22,12 @@ pub fn hand_urdf() -> PathBuf {
         return builtin;
     }
     let official = data_dir().join("linkerhand_o6/right/linkerhand_o6_right6d.urdf");
-    assert!(official.exists(), "no hand URDF: neither {} nor {} exists", builtin.display(), official.display());
+    assert!(
+        official.exists(),
+        "no hand URDF: neither {} nor {} exists",
+        builtin.display(),
+        official.display()
+    );
     official
 }
 
@@ -46,22 +51,51 @@ pub fn box_corners(c: [f64; 3], h: [f64; 3]) -> Vec<Point3<f64>> {
 /// Registers a box of half extents `h` (one piece; corners as surface samples). Returns its id.
 pub fn register_box(engine: &mut Engine, name: &str, h: [f64; 3]) -> usize {
     let corners = box_corners([0.0; 3], h);
-    engine.register_object(name, &[corners.clone()], &corners).unwrap()
+    engine
+        .register_object(name, std::slice::from_ref(&corners), &corners)
+        .unwrap()
 }
 
 /// A reset command with the open hand well away from an object at the table centre: 25 cm to the +y
 /// side, 15 cm up, palm (+x) turned towards −y (yaw −90°), fingers at their frame-0 GraspM3 values.
 pub fn parked_command() -> [f64; 12] {
-    [0.0, 0.25, 0.15, 0.0, 0.0, -std::f64::consts::FRAC_PI_2, 0.0, 0.29, 0.08, 0.05, 0.0, 0.0]
+    [
+        0.0,
+        0.25,
+        0.15,
+        0.0,
+        0.0,
+        -std::f64::consts::FRAC_PI_2,
+        0.0,
+        0.29,
+        0.08,
+        0.05,
+        0.0,
+        0.0,
+    ]
 }
 
 pub fn episode(object_id: usize, reset: [f64; 12], plan: Vec<[f64; 12]>) -> Episode {
-    Episode { object_id, scale: 1.0, rotation: Matrix3::identity(), reset_command: reset, plan, mass: 0.02, friction: 20.0 }
+    Episode {
+        object_id,
+        scale: 1.0,
+        rotation: Matrix3::identity(),
+        reset_command: reset,
+        plan,
+        mass: 0.02,
+        friction: 20.0,
+    }
 }
 
 /// Every field of a result, trace included, as bits (NaN included): equality is bitwise.
 pub fn bits(r: &warp_core::rollout::EpisodeResult) -> Vec<u64> {
-    let mut v: Vec<u64> = vec![r.success as u64, r.held as u64, r.success_step as u64, r.steps, r.status as u64];
+    let mut v: Vec<u64> = vec![
+        r.success as u64,
+        r.held as u64,
+        r.success_step as u64,
+        r.steps,
+        r.status as u64,
+    ];
     let floats = [r.max_lift, r.final_lift]
         .into_iter()
         .chain(r.settled_pos)

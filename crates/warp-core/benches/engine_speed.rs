@@ -1,10 +1,11 @@
-//! Speed report (not a pass/fail test; run it explicitly on a quiet machine):
-//! `cargo test --release -p warp-core --test engine_speed -- --ignored --nocapture`
+//! Speed report (a benchmark, not a test; run it on a quiet machine):
+//! `cargo bench -p warp-core --bench engine_speed` (`CFG='{...}'` for task-config overrides).
 //!
 //! Prints µs per physics step on one thread for an idle hand (free-space motion, the object untouched)
 //! and for a contact-rich episode (the palm pushing the box), each a full episode protocol
 //! (world build + 2 + 120 + 6·L steps), best of 3.
 
+#[path = "../tests/engine_common/mod.rs"]
 mod engine_common;
 
 use engine_common::*;
@@ -12,7 +13,10 @@ use std::time::Instant;
 use warp_core::rollout::{Engine, Episode, RolloutOptions};
 
 fn us_per_step(e: &Engine, batch: &[Episode]) -> f64 {
-    let opts = RolloutOptions { num_threads: Some(1), ..Default::default() };
+    let opts = RolloutOptions {
+        num_threads: Some(1),
+        ..Default::default()
+    };
     (0..3)
         .map(|_| {
             let t = Instant::now();
@@ -23,9 +27,7 @@ fn us_per_step(e: &Engine, batch: &[Episode]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-#[test]
-#[ignore]
-fn report_microseconds_per_physics_step() {
+fn main() {
     let cfg = std::env::var("CFG").unwrap_or_else(|_| "{}".into());
     let mut e = engine(&cfg);
     let id = register_box(&mut e, "box", [0.03, 0.03, 0.03]);
@@ -63,6 +65,12 @@ fn report_microseconds_per_physics_step() {
         })
         .collect();
     println!("config {cfg}");
-    println!("idle hand: {:.1} µs per physics step (1 thread)", us_per_step(&e, &idle));
-    println!("palm pushing the box: {:.1} µs per physics step (1 thread)", us_per_step(&e, &push));
+    println!(
+        "idle hand: {:.1} µs per physics step (1 thread)",
+        us_per_step(&e, &idle)
+    );
+    println!(
+        "palm pushing the box: {:.1} µs per physics step (1 thread)",
+        us_per_step(&e, &push)
+    );
 }
