@@ -15,7 +15,9 @@ import time
 
 import numpy as np
 
-from dexwarp_rs import config, demo as demo_mod, engine, train
+from dexwarp_rs.core import config, engine
+from dexwarp_rs.data import demo as demo_mod
+from dexwarp_rs.data import episodes
 
 
 def main() -> None:
@@ -30,21 +32,19 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    data = train.load_training_data(args.meshdata, args.trajectories, held_out_count=args.held_out_count,
-                                    split_seed=args.split_seed)
+    data = episodes.load_training_data(args.meshdata, args.trajectories, held_out_count=args.held_out_count,
+                                       split_seed=args.split_seed)
     demo = demo_mod.Demo.load(args.demo)
     eng, hand = engine.make_engine(None, {"profile": demo.profile or "physical"})
     ids = dict(zip(data.objects.names, data.objects.register(eng)))
     rng = np.random.default_rng(args.seed)
-    episodes = [(n, int(rng.integers(data.trajectory_count(n)))) for n in data.train for _ in range(args.envs_per_object)]
-    batch = train.engine_batch(data, ids, episodes, config.EASY_MASS_KG, config.EASY_FRICTION)
-    settled = np.asarray(eng.observe(batch)["obj_pose0"])[:, :3]
-    print(f"{hand}; {len(episodes)} episodes on {len(data.train)} training objects")
+    eps = [(n, int(rng.integers(data.trajectory_count(n)))) for n in data.train for _ in range(args.envs_per_object)]
+    observed = episodes.observe(eng, data, ids, eps, config.EASY_MASS_KG, config.EASY_FRICTION)
+    print(f"{hand}; {len(eps)} episodes on {len(data.train)} training objects")
     for sigma in args.sigmas:
         t0 = time.perf_counter()
-        noise = rng.normal(0.0, sigma, (len(episodes), config.ACTION_DIM)) if sigma > 0 else np.zeros((len(episodes), config.ACTION_DIM))
-        plans, lengths = train.warp_plans(demo, np.tanh(noise), settled, batch["reset_command"])
-        r = eng.rollout(dict(batch, plans=plans, lengths=lengths))
+        noise = rng.normal(0.0, sigma, (len(eps), config.ACTION_DIM)) if sigma > 0 else np.zeros((len(eps), config.ACTION_DIM))
+        r = episodes.replay(eng, demo, observed, np.tanh(noise))
         s, h = r["success"].astype(bool), r["held"].astype(bool)
         print(f"sigma {sigma:.2f}: success {s.mean():.3f}  held {h.mean():.3f}  success&held {(s & h).mean():.3f}"
               f"  ({time.perf_counter() - t0:.0f} s)", flush=True)

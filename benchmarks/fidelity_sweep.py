@@ -21,7 +21,9 @@ from collections import Counter
 
 import numpy as np
 
-from dexwarp_rs import data, engine, grasp_stats, objects, paths, replay
+from dexwarp_rs.core import engine, paths
+from dexwarp_rs.data import graspm3, objects
+from dexwarp_rs.fidelity import grasp_stats, replay
 
 
 def main() -> None:
@@ -38,8 +40,8 @@ def main() -> None:
     g3 = paths.graspm3_dir()
     if g3 is None:
         raise SystemExit("no GraspM3 data: set $DEXWARP_DATA")
-    labels = data.load_labels(g3 / "isaac_replay_labels.json")
-    names = data.list_objects(g3 / "trajectories")
+    labels = graspm3.load_labels(g3 / "isaac_replay_labels.json")
+    names = graspm3.list_objects(g3 / "trajectories")
     if args.objects:
         names = [n for n in names if n in set(args.objects.split(","))]
     if args.half != "all":

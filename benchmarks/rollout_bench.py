@@ -1,10 +1,10 @@
 """Rollout throughput: dexwarp's rapier engine against MuJoCo on the same scenes and plans.
 
-Both engines run the same episodes (``dexwarp_rs.crosscheck.make_scenario``: GraspM3 replays when the data
+Both engines run the same episodes (``dexwarp_rs.fidelity.crosscheck.make_scenario``: GraspM3 replays when the data
 folder is there, else the built-in shapes with scripted grasps) with fixed-length episodes (no early stop):
 2 + 120 warm-up + 6 × plan-length physics steps each. A "physics step" is 1/120 s of simulated time in both
 engines, so steps per second compare simulated seconds per wall second; MuJoCo subdivides each into
-``crosscheck.MJ_SUBSTEPS`` steps of 1/720 s (its own ``mj_step`` count is printed separately).
+``mjmodel.MJ_SUBSTEPS`` steps of 1/720 s (its own ``mj_step`` count is printed separately).
 
 Printed: physics steps per second per core and episodes per second for both (one thread each; MuJoCo is
 ``mj_step`` in a Python loop with the per-step effort clamp, its model compilation timed apart; MuJoCo runs
@@ -34,7 +34,7 @@ def _timed(fn):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from dexwarp_rs import crosscheck
+    from dexwarp_rs.fidelity import crosscheck, mjepisode, mjmodel
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=8, help="dexwarp episodes per measurement (default 8)")
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trajectories")
     parser.add_argument("--objects", help="comma-separated object names")
     parser.add_argument("--profile", choices=("physical", "challenge"), default="physical")
-    parser.add_argument("--noslip-iterations", type=int, default=crosscheck.NOSLIP_ITERATIONS, metavar="N",
+    parser.add_argument("--noslip-iterations", type=int, default=mjmodel.NOSLIP_ITERATIONS, metavar="N",
                         help="the MuJoCo model's noslip sweeps (default: the cross-check's); MuJoCo is also timed "
                              "with 0, its soft friction")
     parser.add_argument("--config", default="{}", help="JSON task-config overrides for both engines, e.g. "
@@ -85,14 +85,14 @@ def main(argv: list[str] | None = None) -> int:
         steps_mj = substeps_mj = 0
         for e in mj_eps:
             scene, tb = _timed(lambda: scenario.mujoco_scene(e, noslip_iterations=noslip))
-            r, ts = _timed(lambda: crosscheck.run_scene(scene, scenario.objects, e))
+            r, ts = _timed(lambda: mjepisode.run_scene(scene, scenario.objects, e))
             t_build += tb
             t_sim += ts
             steps_mj += int(r["steps"])
             substeps_mj += int(r["mj_steps"])
         sps_mj[noslip] = steps_mj / t_sim
         print(f"MuJoCo, noslip iterations {noslip} (1 thread): {steps_mj} physics steps ({substeps_mj} mj_step of "
-              f"{scenario.task_config['timing']['physics_dt'] / crosscheck.MJ_SUBSTEPS * 1e3:.3f} ms) in {t_sim:.2f} s: "
+              f"{scenario.task_config['timing']['physics_dt'] / mjmodel.MJ_SUBSTEPS * 1e3:.3f} ms) in {t_sim:.2f} s: "
               f"{sps_mj[noslip]:,.0f} steps/s per core ({substeps_mj / t_sim:,.0f} mj_step/s, "
               f"{t_sim / substeps_mj * 1e6:.1f} µs each), {len(mj_eps) / t_sim:.2f} episodes/s; "
               f"+ model compilation {t_build / len(mj_eps) * 1e3:.0f} ms per episode "

@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from tqdm import tqdm
 
-    from dexwarp_rs import crosscheck
+    from dexwarp_rs.fidelity import crosscheck, mjepisode, mjmodel
 
     overrides = json.loads(args.overrides)
     sc = crosscheck.make_scenario(max_episodes=args.episodes, profile=args.profile)
@@ -46,12 +46,12 @@ def main(argv: list[str] | None = None) -> int:
         res = eng.rollout(crosscheck.episode_batch(sc.episodes, ids))
         return res["success"].astype(bool) & (res["status"] == 0)
 
-    def mujoco(name: str, timestep_divisor: int = 1, noslip: int = crosscheck.NOSLIP_ITERATIONS) -> np.ndarray:
+    def mujoco(name: str, timestep_divisor: int = 1, noslip: int = mjmodel.NOSLIP_ITERATIONS) -> np.ndarray:
         out = []
         for e in tqdm(sc.episodes, desc=f"MuJoCo, {name}", unit="episode", file=sys.stderr):
             scene = sc.mujoco_scene(e, noslip_iterations=noslip)
             scene.model.opt.timestep /= timestep_divisor
-            r = crosscheck.run_scene(scene, sc.objects, e)
+            r = mjepisode.run_scene(scene, sc.objects, e)
             out.append(bool(r["success"]) and r["status"] == 0)
         return np.array(out)
 
@@ -67,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         line(f"dexwarp {json.dumps(override)}", dexwarp(override))
     line("MuJoCo, the cross-check's model", base_mj)
     line("MuJoCo, time step halved (1/1440 s)", mujoco("1/1440 s", timestep_divisor=2))
-    line(f"MuJoCo, noslip iterations {3 * crosscheck.NOSLIP_ITERATIONS}",
-         mujoco("3x noslip", noslip=3 * crosscheck.NOSLIP_ITERATIONS))
+    line(f"MuJoCo, noslip iterations {3 * mjmodel.NOSLIP_ITERATIONS}",
+         mujoco("3x noslip", noslip=3 * mjmodel.NOSLIP_ITERATIONS))
     return 0
 
 

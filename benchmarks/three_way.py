@@ -17,7 +17,9 @@ import json
 
 import numpy as np
 
-from dexwarp_rs import crosscheck, data, paths, replay
+from dexwarp_rs.core import paths
+from dexwarp_rs.data import graspm3
+from dexwarp_rs.fidelity import crosscheck, mjmodel, replay
 
 
 def main() -> None:
@@ -26,13 +28,13 @@ def main() -> None:
     ap.add_argument("--profile", default="challenge", choices=("physical", "challenge"))
     ap.add_argument("--per", type=int, default=60, help="Isaac successes and Isaac failures drawn (each)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--noslip-iterations", type=int, default=crosscheck.NOSLIP_ITERATIONS, metavar="N",
+    ap.add_argument("--noslip-iterations", type=int, default=mjmodel.NOSLIP_ITERATIONS, metavar="N",
                     help="the MuJoCo model's noslip sweeps (0: MuJoCo's soft friction; `dexwarp crosscheck --help`)")
     args = ap.parse_args()
     g3 = paths.graspm3_dir()
     if g3 is None:
         raise SystemExit("no GraspM3 data: set $DEXWARP_DATA")
-    labels = data.load_labels(g3 / "isaac_replay_labels.json")
+    labels = graspm3.load_labels(g3 / "isaac_replay_labels.json")
     sc = crosscheck.make_scenario(max_episodes=10**6, profile=args.profile, noslip_iterations=args.noslip_iterations)
     lab = []
     for e in sc.episodes:

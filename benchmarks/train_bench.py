@@ -36,7 +36,7 @@ VARIANTS = {"baseline": dict(warmup_cache=0, early_stop=False), "reuse": dict(ea
 
 def run_variant(cfg, overrides: dict) -> tuple[list[dict], float, float, dict]:
     """(history, setup seconds, wall seconds of the iterations, final policy weights) of one training run."""
-    from dexwarp_rs.train import Trainer
+    from dexwarp_rs.learn.train import Trainer
 
     cfg = copy.deepcopy(cfg)
     cfg.train = dataclasses.replace(cfg.train, **overrides)
@@ -68,14 +68,14 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from dexwarp_rs.config import load_config
-    from dexwarp_rs.train import _episode_files, default_sources
+    from dexwarp_rs.core.config import load_config
+    from dexwarp_rs.data.episodes import default_sources, episode_files
 
     if args.torch_threads:
         torch.set_num_threads(args.torch_threads)
     cfg = load_config(args.config)
     traj = args.trajectories or str(default_sources()[1])
-    names = tuple(list(_episode_files(Path(traj)))[: args.objects])
+    names = tuple(list(episode_files(Path(traj)))[: args.objects])
     cfg.train.meshdata, cfg.train.trajectories = args.meshdata, args.trajectories
     cfg.train.objects, cfg.train.held_out, cfg.train.held_out_count = names, (), 0
     cfg.train.envs_per_object = args.envs_per_object

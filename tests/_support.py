@@ -9,9 +9,9 @@ def write_test_demo(path: Path) -> Path:
     """A demo file for plumbing tests: a scripted side grasp of the built-in bottle (episode 0), with o₀ from
     the engine's warm-up. Not verified to lift (the shipped demo is `dexwarp pick-demo`'s job); training and
     evaluation only need a well-formed demo here."""
-    from dexwarp_rs import demo as demo_mod
-    from dexwarp_rs import engine as engine_mod
-    from dexwarp_rs import objects, scripted, shapes
+    from dexwarp_rs.core import engine as engine_mod
+    from dexwarp_rs.data import demo as demo_mod
+    from dexwarp_rs.data import objects, scripted, shapes
 
     objs = objects.builtin(["bottle"])
     eps = shapes.load_builtin_episodes("bottle")
@@ -39,7 +39,7 @@ def skip_without_data(reason: str) -> None:
 def need_data(rel: str, what: str) -> Path:
     """``<data>/<rel>`` of the reference-data folder (``paths.data_dir()``), or skip the test saying what to set
     (fail under ``DEXWARP_REQUIRE_DATA=1``, see ``skip_without_data``)."""
-    from dexwarp_rs import paths
+    from dexwarp_rs.core import paths
 
     data = paths.data_dir()
     path = None if data is None else data / rel

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from dexwarp_rs.config import ConfigError, PPOConfig, RunConfig, load_config
+from dexwarp_rs.core.config import ConfigError, PPOConfig, RunConfig, load_config
 
 
 def test_defaults_are_the_methods_constants():

@@ -9,11 +9,16 @@ import json
 
 import numpy as np
 import pytest
-from _support import need_data
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dexwarp_rs import crosscheck as xc
+from _support import need_data
+from dexwarp_rs.core import paths
+from dexwarp_rs.data import graspm3
+from dexwarp_rs.fidelity import crosscheck as xc
+from dexwarp_rs.fidelity import mjepisode as mje
+from dexwarp_rs.fidelity import mjmodel as mjm
+from dexwarp_rs.fidelity.mujoco_cache import MujocoCache
 
 # ------------------------------------------------------------------------------------------------------------
 # Test doubles: a task config in the engine's format and a two-joint "hand" (one slide, one hinge, then a
@@ -81,7 +86,7 @@ def toy_hand(slide_kp=4e4, slide_kd=80.0, slide_fmax=1000.0) -> dict:
        mass=st.floats(0.01, 0.3))
 def test_box_mass_properties_match_the_closed_form(hx, hy, hz, scale, mass):
     density = 1000.0
-    m, com, inertia = xc.object_mass_properties([box_points(hx, hy, hz)], scale, density, mass,
+    m, com, inertia = mjm.object_mass_properties([box_points(hx, hy, hz)], scale, density, mass,
                                                 keep_density_inertia=True)
     a, b, c = 2 * hx * scale, 2 * hy * scale, 2 * hz * scale
     m1000 = density * a * b * c
@@ -89,7 +94,7 @@ def test_box_mass_properties_match_the_closed_form(hx, hy, hz, scale, mass):
     assert m == mass
     np.testing.assert_allclose(com, 0.0, atol=1e-12)
     np.testing.assert_allclose(inertia, expected, rtol=1e-9, atol=1e-15)
-    _, _, scaled = xc.object_mass_properties([box_points(hx, hy, hz)], scale, density, mass,
+    _, _, scaled = mjm.object_mass_properties([box_points(hx, hy, hz)], scale, density, mass,
                                              keep_density_inertia=False)
     np.testing.assert_allclose(scaled, expected * mass / m1000, rtol=1e-9, atol=1e-18)
 
@@ -97,28 +102,28 @@ def test_box_mass_properties_match_the_closed_form(hx, hy, hz, scale, mass):
 def test_two_half_boxes_combine_like_the_whole_box():
     left = box_points(0.25, 0.5, 0.5) + [-0.25, 0, 0]
     right = box_points(0.25, 0.5, 0.5) + [0.25, 0, 0]
-    whole = xc.object_mass_properties([box_points(0.5, 0.5, 0.5)], 0.1, 1000.0, 0.02, True)
-    halves = xc.object_mass_properties([left, right], 0.1, 1000.0, 0.02, True)
+    whole = mjm.object_mass_properties([box_points(0.5, 0.5, 0.5)], 0.1, 1000.0, 0.02, True)
+    halves = mjm.object_mass_properties([left, right], 0.1, 1000.0, 0.02, True)
     np.testing.assert_allclose(halves[1], whole[1], atol=1e-12)
     np.testing.assert_allclose(halves[2], whole[2], rtol=1e-9, atol=1e-15)
     # an off-centre cube: the com is its centre
-    _, com, _ = xc.object_mass_properties([cube(0.1, (0.3, -0.2, 0.1))], 2.0, 1000.0, 0.02, False)
+    _, com, _ = mjm.object_mass_properties([cube(0.1, (0.3, -0.2, 0.1))], 2.0, 1000.0, 0.02, False)
     np.testing.assert_allclose(com, [0.6, -0.4, 0.2], atol=1e-12)
 
 
 def test_friction_combine_rules():
-    assert xc.combine_friction("max", 20.0, 1.0) == 20.0
-    assert xc.combine_friction("min", 20.0, 1.0) == 1.0
-    assert xc.combine_friction("average", 20.0, 1.0) == 10.5
-    assert xc.combine_friction("multiply", 20.0, 0.5) == 10.0
-    assert xc.combine_friction("geometric_mean", 4.0, 1.0) == 2.0
+    assert mjm.combine_friction("max", 20.0, 1.0) == 20.0
+    assert mjm.combine_friction("min", 20.0, 1.0) == 1.0
+    assert mjm.combine_friction("average", 20.0, 1.0) == 10.5
+    assert mjm.combine_friction("multiply", 20.0, 0.5) == 10.0
+    assert mjm.combine_friction("geometric_mean", 4.0, 1.0) == 2.0
     with pytest.raises(ValueError, match="friction_combine"):
-        xc.combine_friction("sum", 1.0, 1.0)
+        mjm.combine_friction("sum", 1.0, 1.0)
 
 
 def test_success_latch_follows_the_challenge_rule():
-    p = xc.TaskParams.from_config(TASK_CONFIG)
-    up = xc._success_update
+    p = mjm.TaskParams.from_config(TASK_CONFIG)
+    up = mje._success_update
     assert up(p, False, np.array([0.0, 0.0, 0.79]))  # inside the 12 cm ball
     assert not up(p, False, np.array([0.0, 0.0, 0.77]))
     assert up(p, False, np.array([1.0, 0.0, 0.9]))  # above the goal height, far off-centre
@@ -131,43 +136,43 @@ def test_task_config_errors_name_the_section_and_field():
     bad = copy.deepcopy(TASK_CONFIG)
     del bad["criteria"]["goal_radius"]
     with pytest.raises(KeyError, match=r"task_config\.criteria: missing field 'goal_radius'"):
-        xc.TaskParams.from_config(bad)
+        mjm.TaskParams.from_config(bad)
     bad = copy.deepcopy(TASK_CONFIG)
     bad["timing"]["physics_dt"] = -1.0
     with pytest.raises(ValueError, match=r"task_config\.timing\.physics_dt"):
-        xc.TaskParams.from_config(bad)
+        mjm.TaskParams.from_config(bad)
     bad = copy.deepcopy(TASK_CONFIG)
     bad["contact"]["friction_combine"] = "sum"
     with pytest.raises(ValueError, match=r"task_config\.contact\.friction_combine"):
-        xc.TaskParams.from_config(bad)
+        mjm.TaskParams.from_config(bad)
     with pytest.raises(KeyError, match="missing section 'quirks'"):
-        xc.TaskParams.from_config({k: v for k, v in TASK_CONFIG.items() if k != "quirks"})
+        mjm.TaskParams.from_config({k: v for k, v in TASK_CONFIG.items() if k != "quirks"})
 
 
 def test_hand_description_errors_name_the_field():
     hand = toy_hand()
     del hand["joints"][1]["stiffness"]
     with pytest.raises(KeyError, match=r"hand_desc\.joints\[1\]: missing field 'stiffness'"):
-        xc.HandSpec.parse(hand)
+        mjm.HandSpec.parse(hand)
     hand = toy_hand()
     hand["joints"][2]["command"] = {"coupled": 2, "ratio": 1.0}
     with pytest.raises(ValueError, match="coupled to a joint that is itself coupled"):
-        xc.HandSpec.parse(hand)
+        mjm.HandSpec.parse(hand)
     hand = toy_hand()
     hand["joints"][0]["axis"] = [0, 0, 0]
     with pytest.raises(ValueError, match=r"hand_desc\.joints\[0\]\.axis: zero vector"):
-        xc.HandSpec.parse(hand)
+        mjm.HandSpec.parse(hand)
     hand = toy_hand()
     hand["links"][1]["colliders"][0]["type"] = "cone"
     with pytest.raises(ValueError, match=r"hand_desc\.links\[1\]\.colliders\[0\]\.type"):
-        xc.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, 20.0)
+        mjm.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, 20.0)
 
 
 @settings(max_examples=50, deadline=None)
 @given(cmd=st.lists(st.floats(-12.0, 12.0), min_size=12, max_size=12))
 def test_joint_targets_add_the_wrist_offset_couple_and_clamp(cmd):
-    spec = xc.HandSpec.parse(toy_hand())
-    p = xc.TaskParams.from_config(TASK_CONFIG)
+    spec = mjm.HandSpec.parse(toy_hand())
+    p = mjm.TaskParams.from_config(TASK_CONFIG)
     c = np.array(cmd)
     t = spec.targets(c, p)
     # slide: command 0 + (wrist_offset − root).x = 0, clamped to ±wrist_target_limit
@@ -185,11 +190,11 @@ def test_joint_targets_add_the_wrist_offset_couple_and_clamp(cmd):
 # ------------------------------------------------------------------------------------------------------------
 
 
-def toy_scene(friction: float = 20.0, noslip_iterations: int = xc.NOSLIP_ITERATIONS, **hand_kw) -> xc.MujocoScene:
+def toy_scene(friction: float = 20.0, noslip_iterations: int = mjm.NOSLIP_ITERATIONS, **hand_kw) -> mje.MujocoScene:
     hand = toy_hand(**hand_kw)
-    model = xc.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, friction,
+    model = mjm.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, friction,
                            noslip_iterations=noslip_iterations)
-    return xc.MujocoScene(model, hand, TASK_CONFIG)
+    return mje.MujocoScene(model, hand, TASK_CONFIG)
 
 
 def test_pd_drive_settles_on_target_and_effort_limit_caps_the_force():
@@ -236,11 +241,11 @@ def test_friction_on_the_first_piece_only_quirk_and_explicit_pairs():
     pieces = [cube(0.25, (-0.25, 0, 0)), cube(0.25, (0.25, 0, 0))]
     cfg = copy.deepcopy(TASK_CONFIG)
     cfg["quirks"]["friction_first_piece_only"] = True
-    m = xc.build_model(toy_hand(), cfg, pieces, 0.05, np.eye(3), 0.02, 20.0)
+    m = mjm.build_model(toy_hand(), cfg, pieces, 0.05, np.eye(3), 0.02, 20.0)
     assert m.geom_friction[m.geom("object/0").id][0] == 20.0
     assert m.geom_friction[m.geom("object/1").id][0] == 1.0  # other_pieces_friction
     cfg["contact"]["friction_combine"] = "average"
-    m = xc.build_model(toy_hand(), cfg, pieces, 0.05, np.eye(3), 0.02, 20.0)
+    m = mjm.build_model(toy_hand(), cfg, pieces, 0.05, np.eye(3), 0.02, 20.0)
     table = m.geom("table").id
     piece0 = m.geom("object/0").id
     pairs = {frozenset((int(a), int(b))): float(f[0]) for a, b, f in zip(m.pair_geom1, m.pair_geom2, m.pair_friction)}
@@ -259,7 +264,7 @@ def test_a_mujoco_blow_up_is_a_failed_diverged_episode():
     away[0] = 0.5
     plan = np.tile(away, (5, 1))
     plan[:, 8] = 1.5
-    res = xc.run_episode(scene, away, plan, spawn_min_z=-0.025, rotation=np.eye(3))
+    res = mje.run_episode(scene, away, plan, spawn_min_z=-0.025, rotation=np.eye(3))
     assert res["status"] == 1
     assert "mjWARN_BAD" in res["status_reason"] or "non-finite" in res["status_reason"]
     assert not res["success"] and not res["held"]
@@ -272,14 +277,14 @@ def test_object_dropped_on_the_table_settles_at_table_top_minus_min_z():
     rot = np.eye(3)
     away = np.zeros(12)
     away[0] = 0.5  # the toy hand's box starts at the object's spawn point: slide it 0.5 m away
-    res = xc.run_episode(scene, away, np.tile(away, (2, 1)), spawn_min_z=pieces_min_z, rotation=rot)
+    res = mje.run_episode(scene, away, np.tile(away, (2, 1)), spawn_min_z=pieces_min_z, rotation=rot)
     assert res["status"] == 0, res["status_reason"]
     assert res["settled_pos"][2] == pytest.approx(0.6 - pieces_min_z, abs=2e-4)
     assert res["steps"] == 2 + 120 + 2 * 6
     assert not res["success"] and res["success_step"] == -1
 
 
-def _pushed_box_slide(scene: xc.MujocoScene, press: float, push: float) -> float:
+def _pushed_box_slide(scene: mje.MujocoScene, press: float, push: float) -> float:
     """How far the toy scene's 5 cm, 20 g box, settled on the table, slides sideways between 0.5 s and 1 s of
     being pressed down with ``press`` N and pushed with ``push`` N (m); the hand waits 0.5 m away."""
     away = np.zeros(3)
@@ -301,7 +306,7 @@ def test_noslip_friction_sticks_where_mujocos_soft_friction_creeps():
     # Why the cross-check runs MuJoCo's noslip pass (module docstring): pressed with 200 N and pushed with
     # 100 N, half its friction limit (μ = max(1, 1)), the box must stay put, as in rapier
     # (engine_contact.rs, friction_sticks_inside_its_cone). MuJoCo's soft friction rows let it creep.
-    assert xc.NOSLIP_ITERATIONS > 0
+    assert mjm.NOSLIP_ITERATIONS > 0
     soft = _pushed_box_slide(toy_scene(friction=1.0, noslip_iterations=0), 200.0, 100.0)
     hard = _pushed_box_slide(toy_scene(friction=1.0), 200.0, 100.0)
     assert soft > 2e-3, f"soft friction crept only {soft * 1e3:.3f} mm in 0.5 s"
@@ -317,18 +322,18 @@ def test_noslip_friction_sticks_where_mujocos_soft_friction_creeps():
 
 def test_the_scene_steps_its_models_own_time_step():
     scene = toy_scene()
-    assert scene.substeps == xc.MJ_SUBSTEPS
+    assert scene.substeps == mjm.MJ_SUBSTEPS
     scene.reset(np.zeros(3))
     scene.model.opt.timestep /= 2  # a finer MuJoCo step: twice the steps per physics step
-    assert scene.substeps == 2 * xc.MJ_SUBSTEPS
-    assert scene.physics_step(np.zeros(3)) == "" and scene.mj_steps == 2 * xc.MJ_SUBSTEPS
+    assert scene.substeps == 2 * mjm.MJ_SUBSTEPS
+    assert scene.physics_step(np.zeros(3)) == "" and scene.mj_steps == 2 * mjm.MJ_SUBSTEPS
     scene.model.opt.timestep *= 1.7  # 1/1440 s × 1.7: 7.06 steps per physics step
     with pytest.raises(ValueError, match="does not divide"):
         scene.physics_step(np.zeros(3))
 
 
 def test_noslip_iterations_reach_the_model_and_are_checked():
-    assert toy_scene().model.opt.noslip_iterations == xc.NOSLIP_ITERATIONS
+    assert toy_scene().model.opt.noslip_iterations == mjm.NOSLIP_ITERATIONS
     assert toy_scene(noslip_iterations=0).model.opt.noslip_iterations == 0
     for bad in (-1, 2.5, True):
         with pytest.raises(ValueError, match="noslip_iterations"):
@@ -344,13 +349,13 @@ BOWL = "core-bowl-a73d531b90965199e5f6d587dbc348b5"
 
 
 @pytest.fixture(scope="module")
-def graspm3():
+def graspm3_root():
     """The GraspM3 sample's folder; skipped without the reference data (failed under DEXWARP_REQUIRE_DATA=1)."""
     return need_data("graspm3", "the GraspM3 sample")
 
 
 @pytest.fixture(scope="module")
-def scenario(graspm3):
+def scenario(graspm3_root):
     # GraspM3 replays of two objects, 4 episodes
     return xc.make_scenario(object_names=[BOTTLE, BOWL], max_episodes=4)
 
@@ -363,13 +368,11 @@ def _far_reset(episode) -> np.ndarray:
 
 
 def test_replays_name_their_trajectory(scenario):
-    from dexwarp_rs import data, paths
-
     # 4 episodes over 2 objects: trajectory 0 of each, then trajectory 1 of each
     got = [(scenario.objects.names[e.object_index], e.traj_index) for e in scenario.episodes]
     assert got == [(BOTTLE, 0), (BOWL, 0), (BOTTLE, 1), (BOWL, 1)]
     for e, (name, k) in zip(scenario.episodes, got):
-        traj = data.load_trajectories(paths.graspm3_dir() / "trajectories" / f"{name}.npy").canonicalised(rewrap=False)  # physical
+        traj = graspm3.load_trajectories(paths.graspm3_dir() / "trajectories" / f"{name}.npy").canonicalised(rewrap=False)  # physical
         np.testing.assert_array_equal(e.plan, traj.grasp_seqs[k][1:])
         assert e.scale == float(traj.obj_scale[k])
 
@@ -384,7 +387,7 @@ def test_mujoco_wrist_tracks_its_targets_in_free_space(scenario):
     plan[:, 2] += 0.05 * ramp
     plan[:, 5] += 0.3 * ramp
     scene = scenario.mujoco_scene(e)
-    res = xc.run_episode(scene, reset, plan, spawn_min_z=-0.05, rotation=e.rotation, record=True)
+    res = mje.run_episode(scene, reset, plan, spawn_min_z=-0.05, rotation=e.rotation, record=True)
     assert res["status"] == 0 and not res["warnings"], res
     assert np.all(res["trace_contact"] == 0)  # the hand never touches the object: no force, no penetration
     palm = res["trace_palm_pose"][1:, :3]
@@ -393,19 +396,17 @@ def test_mujoco_wrist_tracks_its_targets_in_free_space(scenario):
     assert err.max() < 0.003, err  # moving at up to 0.1 m/s: PD lag of a few tenths of a mm
     assert err[-1] < 1e-4, err[-1]  # at rest: on target
     # the same plan in the rapier engine: the two palms follow the same path
-    ep = xc.Episode("free", e.object_index, e.scale, e.rotation, reset, plan, e.mass, e.friction)
+    ep = mje.Episode("free", e.object_index, e.scale, e.rotation, reset, plan, e.mass, e.friction)
     rapier = scenario.engine.rollout(scenario.batch([ep]), record=np.array([True]))
     diff = np.linalg.norm(rapier["trace_palm_pose"][0][:, :3] - res["trace_palm_pose"][:, :3], axis=1)
     assert diff.max() < 0.003, diff
 
 
 def test_mujoco_contact_trace_reads_the_hand_object_contacts(scenario):
-    from dexwarp_rs import data
-
     e = scenario.episodes[1]  # the bowl, trajectory 0: the fingers close on it by plan frame 31
     scene = scenario.mujoco_scene(e)
-    min_z = float(data.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale))
-    res = xc.run_episode(scene, e.reset_command, e.plan[:31], spawn_min_z=min_z, rotation=e.rotation, record=True)
+    min_z = float(graspm3.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale))
+    res = mje.run_episode(scene, e.reset_command, e.plan[:31], spawn_min_z=min_z, rotation=e.rotation, record=True)
     force, depth = res["trace_contact"][-1]
     assert (force, depth) == scene.hand_object_contact()
     # penetration: the deepest signed distance over every (hand geom, object geom) pair, queried directly
@@ -443,7 +444,7 @@ def test_mujoco_collides_with_the_engines_object_hulls(scenario):
 
 
 def test_object_dropped_on_the_table_settles_at_the_rapier_height(scenario):
-    episodes = [xc.Episode(e.label, e.object_index, e.scale, e.rotation, _far_reset(e), e.plan[:1], e.mass,
+    episodes = [mje.Episode(e.label, e.object_index, e.scale, e.rotation, _far_reset(e), e.plan[:1], e.mass,
                            e.friction) for e in scenario.episodes]
     rapier = scenario.engine.rollout(scenario.batch(episodes))
     for i, e in enumerate(episodes):
@@ -452,9 +453,7 @@ def test_object_dropped_on_the_table_settles_at_the_rapier_height(scenario):
         dz = abs(res["settled_pos"][2] - rapier["settled_pos"][i][2])
         assert dz < 0.002, (e.label, dz)
         # and at the challenge's settle height, table top − min_z (task-spec §2), within 1 mm
-        from dexwarp_rs import data
-
-        expect = 0.6 - data.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale)
+        expect = 0.6 - graspm3.spawn_min_z(scenario.objects.surface_points[e.object_index], e.rotation, e.scale)
         assert abs(res["settled_pos"][2] - expect) < 0.001 or np.hypot(*res["settled_pos"][:2]) > 0.005, e.label
 
 
@@ -499,11 +498,11 @@ def test_agreement_split_counts_each_group():
 def test_has_euler_jump_sees_a_rewrapped_angle():
     plan = np.zeros((5, 12))
     plan[:, 5] = [3.0, 3.1, -3.1, -3.0, -2.9]  # yaw re-wrapped across ±π: a 6.2 rad step between frames 1 and 2
-    e = xc.Episode("x", 0, 0.1, np.eye(3), np.zeros(12), plan, 0.02, 20.0)
+    e = mje.Episode("x", 0, 0.1, np.eye(3), np.zeros(12), plan, 0.02, 20.0)
     assert xc.has_euler_jump(e)
     smooth = plan.copy()
     smooth[:, 5] = [3.0, 3.1, 3.18, 3.28, 3.38]  # the same rotation, unwrapped
-    assert not xc.has_euler_jump(xc.Episode("x", 0, 0.1, np.eye(3), np.zeros(12), smooth, 0.02, 20.0))
+    assert not xc.has_euler_jump(mje.Episode("x", 0, 0.1, np.eye(3), np.zeros(12), smooth, 0.02, 20.0))
 
 
 def test_stacked_trace_pads_a_diverged_episode_with_nan():
@@ -517,7 +516,7 @@ def test_stacked_trace_pads_a_diverged_episode_with_nan():
     assert np.isnan(out[1, 2]).all() and np.isnan(out[2]).all()
 
 
-def test_crosscheck_command_on_a_few_episodes(graspm3, tmp_path, capsys):
+def test_crosscheck_command_on_a_few_episodes(graspm3_root, tmp_path, capsys):
     import argparse
 
     parser = argparse.ArgumentParser()
@@ -528,9 +527,9 @@ def test_crosscheck_command_on_a_few_episodes(graspm3, tmp_path, capsys):
     assert args.func(args) == 0
     printed = capsys.readouterr().out
     assert "success agreement:" in printed and "final object position difference" in printed
-    assert "while lifting" in printed and f"MuJoCo noslip iterations: {xc.NOSLIP_ITERATIONS}" in printed
+    assert "while lifting" in printed and f"MuJoCo noslip iterations: {mjm.NOSLIP_ITERATIONS}" in printed
     report = json.loads(out.read_text())
-    assert report["mujoco_noslip_iterations"] == xc.NOSLIP_ITERATIONS
+    assert report["mujoco_noslip_iterations"] == mjm.NOSLIP_ITERATIONS
     assert sum(g["episodes"] for g in report["euler_jump_split"].values()) == 3
     assert report["episodes"] == 3 and len(report["per_episode"]) == 3
     for engine in ("rapier", "mujoco"):
@@ -548,8 +547,6 @@ def test_crosscheck_command_on_a_few_episodes(graspm3, tmp_path, capsys):
 
 
 def test_mujoco_cache_returns_what_a_fresh_run_gives_and_keys_on_what_mujoco_reads(scenario, tmp_path):
-    from dexwarp_rs.mujoco_cache import MujocoCache
-
     cache = MujocoCache(tmp_path / "mj")
     episode = scenario.episodes[0]
     key = cache.key(scenario, episode, record=True)
@@ -578,8 +575,6 @@ def test_mujoco_cache_returns_what_a_fresh_run_gives_and_keys_on_what_mujoco_rea
 
 
 def test_an_unreadable_mujoco_cache_entry_is_run_again(scenario, tmp_path):
-    from dexwarp_rs.mujoco_cache import MujocoCache
-
     cache = MujocoCache(tmp_path / "mj")
     key = cache.key(scenario, scenario.episodes[0], record=True)
     cache.path(key).write_bytes(b"not an npz")
@@ -590,7 +585,7 @@ def test_an_unreadable_mujoco_cache_entry_is_run_again(scenario, tmp_path):
         MujocoCache(tmp_path / "file")
 
 
-def test_crosscheck_command_reuses_its_mujoco_cache(graspm3, tmp_path, capsys):
+def test_crosscheck_command_reuses_its_mujoco_cache(graspm3_root, tmp_path, capsys):
     import argparse
 
     parser = argparse.ArgumentParser()

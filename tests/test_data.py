@@ -1,6 +1,6 @@
-"""dexwarp_rs.data and dexwarp_rs.paths: GraspM3 loading and validation, canonicalisation, spawn height.
+"""dexwarp_rs.data.graspm3 and dexwarp_rs.core.paths: GraspM3 loading and validation, canonicalisation, spawn height.
 
-Tests marked by the ``graspm3`` fixture read the reference data (``$DEXWARP_DATA`` or ../shared/data); without
+Tests marked by the ``graspm3_root`` fixture read the reference data (``$DEXWARP_DATA`` or ../shared/data); without
 it they are skipped with the reason printed, or fail when ``DEXWARP_REQUIRE_DATA=1`` (for CI).
 """
 
@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 from scipy.spatial.distance import pdist
 from scipy.spatial.transform import Rotation
 
-from dexwarp_rs import data, objects, paths
+from dexwarp_rs.core import paths
+from dexwarp_rs.data import graspm3, objects
 
 GRASPM3_SCALES = (0.0504, 0.0672, 0.084, 0.1008, 0.126)  # task-spec §5.1
 
@@ -35,23 +36,23 @@ def _need(path: Path | None, what: str) -> Path:
 
 
 @pytest.fixture(scope="module")
-def graspm3() -> Path:
+def graspm3_root() -> Path:
     return _need(paths.graspm3_dir(), "GraspM3 sample (<data>/graspm3)")
 
 
 @pytest.fixture(scope="module")
-def all_trajectories(graspm3: Path) -> list[data.Trajectories]:
-    return [data.load_trajectories(graspm3 / "trajectories" / f"{code}.npy")
-            for code in data.list_objects(graspm3 / "trajectories")]
+def all_trajectories(graspm3_root: Path) -> list[graspm3.Trajectories]:
+    return [graspm3.load_trajectories(graspm3_root / "trajectories" / f"{code}.npy")
+            for code in graspm3.list_objects(graspm3_root / "trajectories")]
 
 
-def _concat(trajs: list[data.Trajectories]) -> tuple[np.ndarray, np.ndarray]:
+def _concat(trajs: list[graspm3.Trajectories]) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([t.grasp_seqs for t in trajs]), np.concatenate([t.obj_rotmat for t in trajs])
 
 
 # --- the real sample ---------------------------------------------------------------------------------------------
-def test_every_trajectory_file_loads_with_the_documented_shapes(graspm3, all_trajectories):
-    labels = data.load_labels(graspm3 / "isaac_replay_labels.json")
+def test_every_trajectory_file_loads_with_the_documented_shapes(graspm3_root, all_trajectories):
+    labels = graspm3.load_labels(graspm3_root / "isaac_replay_labels.json")
     assert len(all_trajectories) == labels.header["n_objects"] == 60
     total = 0
     for t in all_trajectories:
@@ -68,12 +69,12 @@ def test_every_trajectory_file_loads_with_the_documented_shapes(graspm3, all_tra
     assert total == labels.header["n_trajectories"] == len(labels.records)
 
 
-def test_every_meshdata_folder_loads_in_coacd_1_urdf_order(graspm3):
-    for code in data.list_objects(graspm3 / "trajectories"):
-        mesh = data.load_meshdata(graspm3 / "meshdata", code)
+def test_every_meshdata_folder_loads_in_coacd_1_urdf_order(graspm3_root):
+    for code in graspm3.list_objects(graspm3_root / "trajectories"):
+        mesh = graspm3.load_meshdata(graspm3_root / "meshdata", code)
         assert 1 <= len(mesh.pieces) <= 45  # task-spec §5.1
         numbers = [int(re.search(r"_(\d+)\.obj$", p.name).group(1)) for p in mesh.piece_files]
-        urdf = (graspm3 / "meshdata" / code / "coacd" / "coacd_1.urdf").read_text()
+        urdf = (graspm3_root / "meshdata" / code / "coacd" / "coacd_1.urdf").read_text()
         listed = [int(n) for n in re.findall(r"<collision>.*?piece_(\d+)\.obj", urdf, flags=re.S)]
         assert numbers == listed
         for piece, piece_file in zip(mesh.pieces, mesh.piece_files):
@@ -88,7 +89,7 @@ def test_every_meshdata_folder_loads_in_coacd_1_urdf_order(graspm3):
 
 def test_canonicalisation_puts_frame_zero_on_the_positive_y_axis(all_trajectories):
     seqs, rot = _concat(all_trajectories)
-    canon, canon_rot = data.canonicalise(seqs, rot)
+    canon, canon_rot = graspm3.canonicalise(seqs, rot)
     assert np.abs(canon[:, 0, 0]).max() < 1e-9
     assert canon[:, 0, 1].min() > 0
     assert np.allclose(canon[:, 0, 1], np.hypot(seqs[:, 0, 0], seqs[:, 0, 1]), atol=1e-12)
@@ -100,7 +101,7 @@ def test_canonicalisation_puts_frame_zero_on_the_positive_y_axis(all_trajectorie
 
 def test_canonicalisation_preserves_palm_path_and_object_relative_pose(all_trajectories):
     seqs, rot = _concat(all_trajectories)
-    canon, canon_rot = data.canonicalise(seqs, rot)
+    canon, canon_rot = graspm3.canonicalise(seqs, rot)
     p, q = seqs[..., :3], canon[..., :3]
     # the palm path is moved rigidly: every pairwise distance is kept
     for before, after in zip(p, q):
@@ -118,41 +119,41 @@ def test_canonicalisation_preserves_palm_path_and_object_relative_pose(all_traje
     assert np.abs(np.linalg.det(canon_rot) - 1).max() < 1e-5
 
 
-def test_euler_jump_statistic_matches_the_challenge(graspm3, all_trajectories):
+def test_euler_jump_statistic_matches_the_challenge(graspm3_root, all_trajectories):
     seqs, rot = _concat(all_trajectories)
     raw = seqs.copy()
     raw[..., 3:6] = np.unwrap(raw[..., 3:6], axis=1)
-    assert data.count_euler_jumps(raw) == 0  # task-spec §7.2: raw angles never jump by more than π
-    canon, _ = data.canonicalise(seqs, rot)
-    jumps = data.count_euler_jumps(canon)
+    assert graspm3.count_euler_jumps(raw) == 0  # task-spec §7.2: raw angles never jump by more than π
+    canon, _ = graspm3.canonicalise(seqs, rot)
+    jumps = graspm3.count_euler_jumps(canon)
     fraction = jumps / len(canon)
     print(f"canonicalised replays with a 2π jump: {jumps}/{len(canon)} = {fraction:.2%} "
-          f"(per axis roll/pitch/yaw: {data.euler_jumps(canon).sum(axis=0).tolist()})")
+          f"(per axis roll/pitch/yaw: {graspm3.euler_jumps(canon).sum(axis=0).tolist()})")
     assert 0.06 <= fraction <= 0.11  # the full 75-object set: 197/2329 = 8.5% (task-spec §11.7)
     # trajectory by trajectory, the labels (derived from the challenge's own files) agree exactly
-    labels = data.load_labels(graspm3 / "isaac_replay_labels.json")
-    mask = data.euler_jumps(canon).any(axis=1)
+    labels = graspm3.load_labels(graspm3_root / "isaac_replay_labels.json")
+    mask = graspm3.euler_jumps(canon).any(axis=1)
     expected = np.array([labels.get(t.object, i).canonical_angle_jump for t in all_trajectories for i in range(len(t))])
     assert np.array_equal(mask, expected)
-    continuous, _ = data.canonicalise(seqs, rot, rewrap=False)
-    assert data.count_euler_jumps(continuous) == 0
+    continuous, _ = graspm3.canonicalise(seqs, rot, rewrap=False)
+    assert graspm3.count_euler_jumps(continuous) == 0
 
 
-def test_spawn_min_z_matches_brute_force_and_isaac_settled_heights(graspm3):
-    traces = data.load_success_traces(graspm3 / "isaac_success_traces.json")
+def test_spawn_min_z_matches_brute_force_and_isaac_settled_heights(graspm3_root):
+    traces = graspm3.load_success_traces(graspm3_root / "isaac_success_traces.json")
     residual = []
-    cache: dict[str, tuple[np.ndarray, data.Trajectories]] = {}
+    cache: dict[str, tuple[np.ndarray, graspm3.Trajectories]] = {}
     for (code, i), trace in traces.items():
         if code not in cache:
-            mesh = data.load_meshdata(graspm3 / "meshdata", code)
-            cache[code] = (data.surface_samples(mesh.surface, 2048, 0),
-                           data.load_trajectories(graspm3 / "trajectories" / f"{code}.npy"))
+            mesh = graspm3.load_meshdata(graspm3_root / "meshdata", code)
+            cache[code] = (graspm3.surface_samples(mesh.surface, 2048, 0),
+                           graspm3.load_trajectories(graspm3_root / "trajectories" / f"{code}.npy"))
         samples, traj = cache[code]
-        min_z = data.spawn_min_z(samples, traj.obj_rotmat[i], traj.obj_scale[i])
+        min_z = graspm3.spawn_min_z(samples, traj.obj_rotmat[i], traj.obj_scale[i])
         residual.append(trace.settled_z - (0.6 - min_z))
     # brute force for one object, every trajectory
     samples, traj = next(iter(cache.values()))
-    batch = data.spawn_min_z(samples, traj.obj_rotmat, traj.obj_scale)
+    batch = graspm3.spawn_min_z(samples, traj.obj_rotmat, traj.obj_scale)
     for k in range(len(traj)):
         brute = min(float((traj.obj_rotmat[k] @ s)[2] * traj.obj_scale[k]) for s in samples)
         assert batch[k] == pytest.approx(brute, abs=1e-12)
@@ -163,11 +164,11 @@ def test_spawn_min_z_matches_brute_force_and_isaac_settled_heights(graspm3):
     assert np.mean(residual < 3e-3) > 0.8
 
 
-def test_labels_and_traces_are_consistent(graspm3):
-    labels = data.load_labels(graspm3 / "isaac_replay_labels.json")
-    counts = {k: sum(r.label == k for r in labels.records) for k in data.REPLAY_LABEL_VALUES}
+def test_labels_and_traces_are_consistent(graspm3_root):
+    labels = graspm3.load_labels(graspm3_root / "isaac_replay_labels.json")
+    counts = {k: sum(r.label == k for r in labels.records) for k in graspm3.REPLAY_LABEL_VALUES}
     assert counts == labels.header["counts"]
-    traces = data.load_success_traces(graspm3 / "isaac_success_traces.json")
+    traces = graspm3.load_success_traces(graspm3_root / "isaac_success_traces.json")
     assert len(traces) == counts["success"]
     for (code, i), trace in traces.items():
         label = labels.get(code, i)
@@ -196,7 +197,7 @@ def _write(path: Path, content) -> Path:
 
 
 def test_a_good_synthetic_file_loads(tmp_path):
-    t = data.load_trajectories(_write(tmp_path / "thing.npy", _good_dict()))
+    t = graspm3.load_trajectories(_write(tmp_path / "thing.npy", _good_dict()))
     assert t.object == "thing" and len(t) == 2 and t.grasp_seqs.dtype == np.float64
 
 
@@ -221,7 +222,7 @@ def test_malformed_trajectory_files_name_file_and_key(tmp_path, mutate, key):
     mutate(d)
     path = _write(tmp_path / "bad.npy", d)
     with pytest.raises(ValueError) as err:
-        data.load_trajectories(path)
+        graspm3.load_trajectories(path)
     assert str(path) in str(err.value) and key in str(err.value)
 
 
@@ -230,20 +231,20 @@ def test_truncated_missing_and_non_dict_files(tmp_path):
     truncated = tmp_path / "truncated.npy"
     truncated.write_bytes(good.read_bytes()[: len(good.read_bytes()) // 2])
     with pytest.raises(ValueError, match=re.escape(str(truncated))):
-        data.load_trajectories(truncated)
+        graspm3.load_trajectories(truncated)
     garbage = tmp_path / "garbage.npy"
     garbage.write_bytes(b"not numpy at all")
     with pytest.raises(ValueError, match=re.escape(str(garbage))):
-        data.load_trajectories(garbage)
+        graspm3.load_trajectories(garbage)
     plain = tmp_path / "plain.npy"
     np.save(plain, np.zeros((2, 70, 12)))
     with pytest.raises(ValueError, match=re.escape(str(plain)) + ".*dict"):
-        data.load_trajectories(plain)
+        graspm3.load_trajectories(plain)
     with pytest.raises(FileNotFoundError, match="missing.npy"):
-        data.load_trajectories(tmp_path / "missing.npy")
+        graspm3.load_trajectories(tmp_path / "missing.npy")
     with pytest.raises(FileNotFoundError, match="nowhere"):
-        data.list_objects(tmp_path / "nowhere")
-    assert data.list_objects(tmp_path) == ["garbage", "good", "plain", "truncated"]
+        graspm3.list_objects(tmp_path / "nowhere")
+    assert graspm3.list_objects(tmp_path) == ["garbage", "good", "plain", "truncated"]
 
 
 def _meshdata(tmp_path: Path, pieces: dict[str, str], decomposed: str, urdf: str | None) -> Path:
@@ -270,38 +271,38 @@ def test_meshdata_piece_order_follows_the_urdf_then_numbers(tmp_path):
     shifted = TETRA.replace("v 0 0 0", "v -1 -1 -1")
     names = {f"coacd_convex_piece_{i}.obj": TETRA if i != 10 else shifted for i in (0, 2, 10)}
     root = _meshdata(tmp_path, names, TETRA, None)
-    mesh = data.load_meshdata(root, "obj")
+    mesh = graspm3.load_meshdata(root, "obj")
     assert [p.name for p in mesh.piece_files] == [f"coacd_convex_piece_{i}.obj" for i in (0, 2, 10)]
     assert mesh.pieces[2][0].tolist() == [-1, -1, -1]
     (root / "obj" / "coacd" / "coacd_1.urdf").write_text(_urdf([f"coacd_convex_piece_{i}.obj" for i in (10, 0, 2)]))
-    mesh = data.load_meshdata(root, "obj")
+    mesh = graspm3.load_meshdata(root, "obj")
     assert [p.name for p in mesh.piece_files] == [f"coacd_convex_piece_{i}.obj" for i in (10, 0, 2)]
     assert mesh.pieces[0][0].tolist() == [-1, -1, -1]
 
 
 def test_malformed_meshdata_names_the_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="nothing"):
-        data.load_meshdata(tmp_path, "nothing")
+        graspm3.load_meshdata(tmp_path, "nothing")
     root = _meshdata(tmp_path, {"coacd_convex_piece_0.obj": "v 0 0 0\nv 1 x 0\n"}, TETRA, None)
     with pytest.raises(ValueError, match=r"coacd_convex_piece_0\.obj:2"):
-        data.load_meshdata(root, "obj")
+        graspm3.load_meshdata(root, "obj")
     (root / "obj" / "coacd" / "coacd_convex_piece_0.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     with pytest.raises(ValueError, match=r"coacd_convex_piece_0\.obj.*4 vertices"):
-        data.load_meshdata(root, "obj")
+        graspm3.load_meshdata(root, "obj")
     (root / "obj" / "coacd" / "coacd_convex_piece_0.obj").write_text(TETRA)
     (root / "obj" / "coacd" / "decomposed.obj").write_text(TETRA + "f 1 2 9\n")
     with pytest.raises(ValueError, match=r"decomposed\.obj.*out of range"):
-        data.load_meshdata(root, "obj")
+        graspm3.load_meshdata(root, "obj")
     (root / "obj" / "coacd" / "decomposed.obj").write_text(TETRA)
     (root / "obj" / "coacd" / "coacd_1.urdf").write_text(_urdf(["coacd_convex_piece_7.obj"]))
     with pytest.raises(FileNotFoundError, match=r"coacd_1\.urdf.*coacd_convex_piece_7"):
-        data.load_meshdata(root, "obj")
+        graspm3.load_meshdata(root, "obj")
 
 
 def test_read_obj_triangulates_polygons_and_resolves_negative_indices(tmp_path):
     path = tmp_path / "quad.obj"
     path.write_text("# c\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1 4//1\nf -4 -3 -2\n")
-    mesh = data.read_obj(path)
+    mesh = graspm3.read_obj(path)
     assert mesh.faces.tolist() == [[0, 1, 2], [0, 2, 3], [0, 1, 2]]
     assert mesh.area() == pytest.approx(1.5)
 
@@ -310,35 +311,35 @@ def test_malformed_label_and_trace_files_name_file_and_field(tmp_path):
     bad = tmp_path / "labels.json"
     bad.write_text("{not json")
     with pytest.raises(ValueError, match=re.escape(str(bad))):
-        data.load_labels(bad)
+        graspm3.load_labels(bad)
     record = {"object": "a", "traj_index": 0, "label": "success", "first_success_frame": 40, "final_rise_m": 0.3}
     for field_name, value, expect in [("label", "maybe", "label"), ("traj_index", "0", "traj_index"),
                                       ("traj_index", True, "traj_index"), ("object", None, "object")]:
         rec = dict(record, **{field_name: value})
         bad.write_text(json.dumps({"header": {}, "records": [record, rec]}))
         with pytest.raises(ValueError, match=re.escape(str(bad)) + r".*records\[1\]" + f".*{expect}"):
-            data.load_labels(bad)
+            graspm3.load_labels(bad)
     rec = dict(record)
     del rec["label"]
     bad.write_text(json.dumps({"records": [rec]}))
     with pytest.raises(ValueError, match=r"records\[0\].*'label'"):
-        data.load_labels(bad)
+        graspm3.load_labels(bad)
     bad.write_text(json.dumps({"records": [record, record]}))
     with pytest.raises(ValueError, match="duplicate"):
-        data.load_labels(bad)
+        graspm3.load_labels(bad)
     traces = tmp_path / "traces.json"
     trace = {"traj_index": 1, "settled_z": 0.65, "object_z_per_frame": [0.65] * 70, "first_success_frame": 50,
              "rise_final_m": 0.3}
     traces.write_text(json.dumps({"objects": {"a": [trace]}}))
-    assert data.load_success_traces(traces)[("a", 1)].settled_z == 0.65
+    assert graspm3.load_success_traces(traces)[("a", 1)].settled_z == 0.65
     traces.write_text(json.dumps({"objects": {"a": [dict(trace, object_z_per_frame=[0.65] * 69)]}}))
     with pytest.raises(ValueError, match=re.escape(str(traces)) + r".*\['a'\]\[0\].*object_z_per_frame"):
-        data.load_success_traces(traces)
+        graspm3.load_success_traces(traces)
     traces.write_text(json.dumps({"objects": {"a": [dict(trace, settled_z="high")]}}))
     with pytest.raises(ValueError, match="settled_z"):
-        data.load_success_traces(traces)
+        graspm3.load_success_traces(traces)
     with pytest.raises(FileNotFoundError, match="absent.json"):
-        data.load_success_traces(tmp_path / "absent.json")
+        graspm3.load_success_traces(tmp_path / "absent.json")
 
 
 # --- Euler helpers and canonicalisation invariants (synthetic) --------------------------------------------------
@@ -348,11 +349,11 @@ angles3 = st.lists(st.floats(-3 * math.pi, 3 * math.pi, allow_nan=False), min_si
 @given(st.lists(angles3, min_size=1, max_size=8))
 def test_euler_matrix_matches_scipy_and_round_trips(triples):
     a = np.array(triples)
-    mat = data.euler_xyz_to_matrix(a)
+    mat = graspm3.euler_xyz_to_matrix(a)
     assert np.allclose(mat, Rotation.from_euler("XYZ", a).as_matrix(), atol=1e-12)
-    back = data.matrix_to_euler_xyz(mat)
+    back = graspm3.matrix_to_euler_xyz(mat)
     assert np.all(np.abs(back[:, [0, 2]]) <= math.pi) and np.all(np.abs(back[:, 1]) <= math.pi / 2)
-    assert np.allclose(data.euler_xyz_to_matrix(back), mat, atol=1e-6)
+    assert np.allclose(graspm3.euler_xyz_to_matrix(back), mat, atol=1e-6)
 
 
 def _random_trajectories(seed: int, b: int, t: int, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -370,24 +371,24 @@ def _random_trajectories(seed: int, b: int, t: int, step: float) -> tuple[np.nda
 @given(st.integers(0, 2**31), st.integers(1, 4), st.integers(2, 30), st.floats(0.001, 0.5))
 def test_canonicalise_invariants(seed, b, t, step):
     seqs, rot = _random_trajectories(seed, b, t, step)
-    canon, canon_rot = data.canonicalise(seqs, rot)
-    cont, cont_rot = data.canonicalise(seqs, rot, rewrap=False)
+    canon, canon_rot = graspm3.canonicalise(seqs, rot)
+    cont, cont_rot = graspm3.canonicalise(seqs, rot, rewrap=False)
     phi = np.arctan2(seqs[:, 0, 0], seqs[:, 0, 1])
     rz = Rotation.from_euler("z", phi[:, None]).as_matrix()
     assert np.abs(canon[:, 0, 0]).max() < 1e-12 and np.all(canon[:, 0, 1] >= 0)
     assert np.allclose(canon[..., :3], np.einsum("bij,btj->bti", rz, seqs[..., :3]), atol=1e-12)
     assert np.array_equal(canon[..., 6:], seqs[..., 6:])
     assert np.allclose(canon_rot, rz @ rot, atol=1e-12) and np.array_equal(cont_rot, canon_rot)
-    want = np.einsum("bij,btjk->btik", rz, data.euler_xyz_to_matrix(seqs[..., 3:6]))
+    want = np.einsum("bij,btjk->btik", rz, graspm3.euler_xyz_to_matrix(seqs[..., 3:6]))
     for variant in (canon, cont):
-        assert np.allclose(data.euler_xyz_to_matrix(variant[..., 3:6]), want, atol=1e-9)
+        assert np.allclose(graspm3.euler_xyz_to_matrix(variant[..., 3:6]), want, atol=1e-9)
     assert np.all(np.abs(canon[..., [3, 5]]) <= math.pi) and np.all(np.abs(canon[..., 4]) <= math.pi / 2)
     assert np.array_equal(cont[:, 0], canon[:, 0])  # the continuous variant starts from the principal frame 0
-    assert data.count_euler_jumps(cont) == 0
+    assert graspm3.count_euler_jumps(cont) == 0
     # canonicalising again is the identity (φ = 0): same rotations, same positions
-    again, again_rot = data.canonicalise(canon, canon_rot)
+    again, again_rot = graspm3.canonicalise(canon, canon_rot)
     assert np.allclose(again[..., :3], canon[..., :3], atol=1e-12) and np.allclose(again_rot, canon_rot, atol=1e-12)
-    assert np.allclose(data.euler_xyz_to_matrix(again[..., 3:6]), data.euler_xyz_to_matrix(canon[..., 3:6]),
+    assert np.allclose(graspm3.euler_xyz_to_matrix(again[..., 3:6]), graspm3.euler_xyz_to_matrix(canon[..., 3:6]),
                        atol=1e-9)
 
 
@@ -400,18 +401,18 @@ def test_continuous_variant_equals_np_unwrap_away_from_gimbal(seed, t):
                              -1.2, 1.2)
     for k in (0, 2):
         angles[..., k] = rng.uniform(-math.pi, math.pi, (3, 1)) + np.cumsum(rng.normal(scale=0.2, size=(3, t)), 1)
-    principal = data.matrix_to_euler_xyz(data.euler_xyz_to_matrix(angles))
-    assert np.allclose(data.continuous_euler_xyz(principal), np.unwrap(principal, axis=1), atol=1e-9)
+    principal = graspm3.matrix_to_euler_xyz(graspm3.euler_xyz_to_matrix(angles))
+    assert np.allclose(graspm3.continuous_euler_xyz(principal), np.unwrap(principal, axis=1), atol=1e-9)
 
 
 def test_continuous_variant_undoes_the_pitch_family_switch():
     # pitch passes through π/2: the principal form switches family (roll, yaw jump by π); the continuous does not
     pitch = np.linspace(1.3, 1.85, 12)
     angles = np.stack([np.full(12, 0.4), pitch, np.full(12, -0.7)], axis=-1)[None]
-    principal = data.matrix_to_euler_xyz(data.euler_xyz_to_matrix(angles))
+    principal = graspm3.matrix_to_euler_xyz(graspm3.euler_xyz_to_matrix(angles))
     assert np.abs(np.diff(principal, axis=1)).max() > 2.5
     assert np.abs(np.diff(np.unwrap(principal, axis=1), axis=1)).max() > 2.5  # np.unwrap cannot help
-    assert np.allclose(data.continuous_euler_xyz(principal), angles, atol=1e-9)
+    assert np.allclose(graspm3.continuous_euler_xyz(principal), angles, atol=1e-9)
 
 
 def test_count_euler_jumps_counts_trajectories_per_axis():
@@ -419,31 +420,31 @@ def test_count_euler_jumps_counts_trajectories_per_axis():
     seqs[0, 3:, 3] = 2 * math.pi - 0.1  # roll wraps
     seqs[1, 2:, 5] = -4.0  # yaw jumps by 4 rad
     seqs[2, :, 4] = np.linspace(0, 1, 5)  # smooth
-    assert data.euler_jumps(seqs).tolist() == [[True, False, False], [False, False, True], [False, False, False]]
-    assert data.count_euler_jumps(seqs) == 2
+    assert graspm3.euler_jumps(seqs).tolist() == [[True, False, False], [False, False, True], [False, False, False]]
+    assert graspm3.count_euler_jumps(seqs) == 2
     with pytest.raises(ValueError, match="grasp_seqs"):
-        data.count_euler_jumps(np.zeros((3, 5, 11)))
+        graspm3.count_euler_jumps(np.zeros((3, 5, 11)))
     with pytest.raises(ValueError, match="obj_rotmat"):
-        data.canonicalise(seqs, np.zeros((2, 3, 3)))
+        graspm3.canonicalise(seqs, np.zeros((2, 3, 3)))
 
 
 # --- surface samples and spawn height -------------------------------------------------------------------------
 def test_surface_samples_are_deterministic_on_the_surface_and_area_uniform():
-    cube = data.Surface(*_cube())
-    a = data.surface_samples(cube, 3000, 7)
-    assert np.array_equal(a, data.surface_samples(cube, 3000, 7))
-    assert not np.array_equal(a, data.surface_samples(cube, 3000, 8))
+    cube = graspm3.Surface(*_cube())
+    a = graspm3.surface_samples(cube, 3000, 7)
+    assert np.array_equal(a, graspm3.surface_samples(cube, 3000, 7))
+    assert not np.array_equal(a, graspm3.surface_samples(cube, 3000, 8))
     assert np.all(np.isclose(np.abs(a), 0.5).any(axis=1)) and np.all(np.abs(a) <= 0.5 + 1e-12)
     # two triangles of areas 1 and 3: a quarter of the samples on the first
-    two = data.Surface(np.array([[0, 0, 0], [2, 0, 0], [0, 1, 0], [10, 0, 0], [13, 0, 0], [10, 2, 0]], float),
+    two = graspm3.Surface(np.array([[0, 0, 0], [2, 0, 0], [0, 1, 0], [10, 0, 0], [13, 0, 0], [10, 2, 0]], float),
                        np.array([[0, 1, 2], [3, 4, 5]]))
-    pts = data.surface_samples(two, 20000, 1)
+    pts = graspm3.surface_samples(two, 20000, 1)
     share = np.mean(pts[:, 0] < 5)
     assert abs(share - 0.25) < 4 * math.sqrt(0.25 * 0.75 / 20000)
     with pytest.raises(ValueError, match="n"):
-        data.surface_samples(cube, 0, 0)
+        graspm3.surface_samples(cube, 0, 0)
     with pytest.raises(ValueError, match="mesh"):
-        data.surface_samples(data.Surface(np.zeros((3, 3)), np.array([[0, 1, 2]])), 5, 0)
+        graspm3.surface_samples(graspm3.Surface(np.zeros((3, 3)), np.array([[0, 1, 2]])), 5, 0)
 
 
 def _cube() -> tuple[np.ndarray, np.ndarray]:
@@ -455,14 +456,14 @@ def _cube() -> tuple[np.ndarray, np.ndarray]:
 
 def test_spawn_min_z_single_and_batch():
     pts = np.array([[0.0, 0.0, -1.0], [0.0, 2.0, 0.0], [1.0, 0.0, 3.0]])
-    assert data.spawn_min_z(pts, np.eye(3), 0.1) == pytest.approx(-0.1)
+    assert graspm3.spawn_min_z(pts, np.eye(3), 0.1) == pytest.approx(-0.1)
     rx = Rotation.from_euler("x", 90, degrees=True).as_matrix()  # y ↦ z
-    both = data.spawn_min_z(pts, np.stack([np.eye(3), rx]), np.array([0.1, 0.5]))
+    both = graspm3.spawn_min_z(pts, np.stack([np.eye(3), rx]), np.array([0.1, 0.5]))
     assert both == pytest.approx([-0.1, 0.5 * min((rx @ p)[2] for p in pts)])
     with pytest.raises(ValueError, match="scale"):
-        data.spawn_min_z(pts, np.eye(3), -1.0)
+        graspm3.spawn_min_z(pts, np.eye(3), -1.0)
     with pytest.raises(ValueError, match="rotmat"):
-        data.spawn_min_z(pts, np.eye(2), 1.0)
+        graspm3.spawn_min_z(pts, np.eye(2), 1.0)
 
 
 # --- paths ---------------------------------------------------------------------------------------------------

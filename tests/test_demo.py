@@ -7,7 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from dexwarp_rs import demo, engine, objects, replay, scripted, shapes
+from dexwarp_rs.core import engine, paths
+from dexwarp_rs.data import demo, objects, pick_demo, scripted, shapes
+from dexwarp_rs.fidelity import replay
 
 
 def small_demo(**kw) -> demo.Demo:
@@ -122,8 +124,6 @@ def test_contact_trace_is_zero_before_the_grasp_and_carries_the_object_while_hel
 
 
 def shapes_hand():
-    from dexwarp_rs import paths
-
     return paths.builtin_hand_urdf()
 
 
@@ -169,7 +169,7 @@ def test_shipped_demo_records_its_transfer_rank():
     if "rank" not in d.verification:
         pytest.fail("the shipped demo was not picked with --rank-by transfer")
     eng, _ = engine.make_engine(str(shapes_hand()), {"profile": d.profile or "physical"})
-    rank = demo.transfer_rank(eng, None, None, None, 2, 0.02, 20.0)
+    rank = pick_demo.transfer_rank(eng, None, None, None, 2, 0.02, 20.0)
     assert rank(d) == pytest.approx(d.verification["rank"], abs=1e-12)
 
 

@@ -7,9 +7,9 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from dexwarp_rs.config import PolicyConfig, PPOConfig
-from dexwarp_rs.policy import WarpPolicy
-from dexwarp_rs.ppo import PPO, RolloutBatch
+from dexwarp_rs.core.config import PolicyConfig, PPOConfig
+from dexwarp_rs.learn.policy import WarpPolicy
+from dexwarp_rs.learn.ppo import PPO, RolloutBatch
 
 SMALL = PolicyConfig(hidden_sizes=(32, 16), projection_dim=4)
 EMB = 6

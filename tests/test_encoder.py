@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from dexwarp_rs.config import EncoderConfig, PretrainConfig
-from dexwarp_rs.encoder import (
+from dexwarp_rs.core.config import EncoderConfig, PretrainConfig
+from dexwarp_rs.learn.encoder import (
     PointNetAutoEncoder,
     PointNetEncoder,
     chamfer_distance,
@@ -158,7 +158,7 @@ def test_pretraining_reduces_the_chamfer_loss():
 
 def test_pretraining_record_names_its_objects_portably():
     # the record ships beside the weights: it must not name the folders of the machine that pretrained
-    from dexwarp_rs import encoder as encoder_mod
+    from dexwarp_rs.learn import encoder as encoder_mod
 
     clouds, data = encoder_mod._collect_clouds([], builtin=True)
     (source,) = data["sources"]

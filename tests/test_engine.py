@@ -1,9 +1,10 @@
 """The rollout engine from Python: result shapes and dtypes, errors naming the offending key, the GIL released
-during a rollout, determinism, chunked rollouts (``dexwarp_rs.engine``)."""
+during a rollout, determinism, chunked rollouts (``dexwarp_rs.core.engine``)."""
 
 from __future__ import annotations
 
 import json
+import sys
 import threading
 import time
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 import dexwarp_rs
-from dexwarp_rs import engine as engine_mod
+from dexwarp_rs.core import engine as engine_mod
 
 BOX_HALF = 0.03
 
@@ -210,23 +211,37 @@ def test_object_hulls_are_the_simulated_pieces():
 
 
 def test_rollout_releases_the_gil(engine):
-    batch = make_batch(lengths=(40,) * 6, xs=np.linspace(-0.03, 0.03, 6)).as_dict()
-    done = threading.Event()
+    """A handshake, not a timing: a Python thread counts while the main thread is inside `rollout`.
 
-    def work():
+    With a 60 s switch interval the interpreter never forces the main thread to give up the GIL, so between
+    reading the counter and entering the native call the other thread cannot run; the count can only move
+    while the call runs if the call itself releases the GIL. The counting thread hands the GIL back at
+    every `time.sleep(0)`, so the main thread gets it back as soon as the call returns."""
+    batch = make_batch(lengths=(20,) * 2, xs=np.array([-0.02, 0.02])).as_dict()
+    count = 0
+    stop, running = threading.Event(), threading.Event()
+
+    def counter():
+        nonlocal count
+        running.set()
+        while not stop.is_set():
+            count += 1
+            time.sleep(0)  # releases the GIL
+
+    interval = sys.getswitchinterval()
+    t = threading.Thread(target=counter)
+    try:
+        sys.setswitchinterval(60.0)
+        t.start()
+        running.wait()
+        before = count
         engine.rollout(batch, num_threads=1)
-        done.set()
-
-    t = threading.Thread(target=work)
-    ticks = 0
-    start = time.perf_counter()
-    t.start()
-    while not done.is_set():
-        ticks += 1  # pure Python: only runs if the rollout thread does not hold the GIL
-    t.join()
-    elapsed = time.perf_counter() - start
-    assert elapsed > 0.2, "rollout too short to tell"
-    assert ticks > 10_000, f"main thread ran only {ticks} iterations in {elapsed:.2f} s"
+        during = count - before
+    finally:
+        stop.set()
+        t.join()
+        sys.setswitchinterval(interval)
+    assert during > 0, "no Python thread ran while rollout was running: the GIL was held"
 
 
 def test_results_are_deterministic_across_runs_and_thread_counts(engine):

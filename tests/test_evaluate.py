@@ -9,14 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from _support import absolute_paths, write_test_demo
 
-from dexwarp_rs.config import EncoderConfig, EvalConfig, PolicyConfig, PretrainConfig, RunConfig
-from dexwarp_rs.encoder import load_encoder, pretrain, save_encoder
-from dexwarp_rs import paths
-from dexwarp_rs.evaluate import evaluate, success_chart, summarise, track_physics
-from dexwarp_rs.policy import WarpPolicy
-from dexwarp_rs.train import CHECKPOINT_FILE, EmbeddingCache, Trainer, demo_from_record, load_checkpoint, load_training_data, recorded_file
+from _support import absolute_paths, write_test_demo
+from dexwarp_rs.core import paths
+from dexwarp_rs.core.config import EncoderConfig, EvalConfig, PolicyConfig, PretrainConfig, RunConfig
+from dexwarp_rs.data.episodes import load_training_data
+from dexwarp_rs.learn.checkpoint import CHECKPOINT_FILE, demo_from_record, load_checkpoint, recorded_file
+from dexwarp_rs.learn.encoder import EmbeddingCache, load_encoder, pretrain, save_encoder
+from dexwarp_rs.learn.evaluate import evaluate, success_chart, summarise, track_physics
+from dexwarp_rs.learn.policy import WarpPolicy
+from dexwarp_rs.learn.train import Trainer
 
 torch.set_num_threads(1)
 
@@ -55,7 +57,7 @@ def test_summarise_counts_by_object_and_split():
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     """A 1-iteration run of the real trainer (tiny networks) to evaluate."""
-    from dexwarp_rs import objects
+    from dexwarp_rs.data import objects
 
     enc_cfg = EncoderConfig(num_points=64, point_mlp=(16, 32), decoder_hidden=(32,))
     model, _ = pretrain(list(objects.builtin(list(OBJECTS)).surface_points), enc_cfg, PretrainConfig(epochs=1, batch_size=2), progress=False)
@@ -74,7 +76,7 @@ def checkpoint(tmp_path_factory):
 
 
 def _setup(ckpt, zero_actor=False):
-    from dexwarp_rs import engine as engine_mod
+    from dexwarp_rs.core import engine as engine_mod
 
     cfg = RunConfig.from_dict(ckpt["config"])
     encoder = load_encoder(paths.locate_encoder(ckpt["encoder"]["path"]))
@@ -116,7 +118,7 @@ def test_zero_policy_equals_the_no_warp_baseline(checkpoint):
 
 
 def test_cli_writes_json_and_csv(checkpoint, tmp_path):
-    from dexwarp_rs import evaluate as evaluate_mod
+    from dexwarp_rs.learn import evaluate as evaluate_mod
 
     _, path = checkpoint
     parser = argparse.ArgumentParser()
@@ -174,7 +176,7 @@ def test_success_chart_rejects_a_report_without_objects():
 
 
 def _eval(path, out: Path, *extra: str) -> dict:
-    from dexwarp_rs import evaluate as evaluate_mod
+    from dexwarp_rs.learn import evaluate as evaluate_mod
 
     parser = argparse.ArgumentParser()
     evaluate_mod.register(parser.add_subparsers())
@@ -220,8 +222,8 @@ def test_checkpoint_with_absolute_paths_still_evaluates(checkpoint, tmp_path):
 
 
 def test_cli_rejects_a_foreign_encoder(checkpoint, tmp_path):
-    from dexwarp_rs import evaluate as evaluate_mod
-    from dexwarp_rs.encoder import PointNetAutoEncoder
+    from dexwarp_rs.learn import evaluate as evaluate_mod
+    from dexwarp_rs.learn.encoder import PointNetAutoEncoder
 
     _, path = checkpoint
     ckpt = load_checkpoint(path)
@@ -234,8 +236,8 @@ def test_cli_rejects_a_foreign_encoder(checkpoint, tmp_path):
 
 
 def test_exported_model_evaluates_like_its_checkpoint_and_cannot_be_resumed(checkpoint, tmp_path):
-    from dexwarp_rs import evaluate as evaluate_mod
-    from dexwarp_rs.train import MODEL_FORMAT, export_model
+    from dexwarp_rs.learn import evaluate as evaluate_mod
+    from dexwarp_rs.learn.checkpoint import MODEL_FORMAT, export_model
 
     _, path = checkpoint
     model = export_model(path, tmp_path / "model")
@@ -258,7 +260,7 @@ def test_exported_model_evaluates_like_its_checkpoint_and_cannot_be_resumed(chec
 
 
 def test_shipped_graspm3_model_is_complete():
-    from dexwarp_rs.train import MODEL_FORMAT
+    from dexwarp_rs.learn.checkpoint import MODEL_FORMAT
 
     folder = Path(__file__).resolve().parents[1] / "models" / "graspm3-sample"
     model = folder / "model.pt"

@@ -1,4 +1,4 @@
-"""dexwarp_rs.grasp_stats: in-grasp statistics (isaac-physx.md §4) on Isaac's recorded states and on synthetic
+"""dexwarp_rs.fidelity.grasp_stats: in-grasp statistics (isaac-physx.md §4) on Isaac's recorded states and on synthetic
 states with known answers, the label metrics against scipy, the fixed object halves, and the commanded-geometry
 contact model on hand-made scenes.
 
@@ -18,8 +18,8 @@ from scipy.stats import mannwhitneyu, spearmanr
 
 from _support import skip_without_data
 from dexwarp_rs import _native
-from dexwarp_rs import grasp_stats as gs
-from dexwarp_rs import paths
+from dexwarp_rs.core import paths
+from dexwarp_rs.fidelity import grasp_stats as gs
 
 ISAAC_TARGET_DOF = np.array([0, 1, 2, 3, 4, 5, 14, 15, 6, 8, 12, 10])
 

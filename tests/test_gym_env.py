@@ -16,9 +16,11 @@ from gymnasium.utils import seeding  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 from gymnasium.vector import AutoresetMode  # noqa: E402
 
-from dexwarp_rs import gym_env, train  # noqa: E402
-from dexwarp_rs.config import POSE_OBS_DIM, PolicyConfig, RunConfig  # noqa: E402
-from dexwarp_rs.policy import WarpPolicy  # noqa: E402
+from dexwarp_rs.core.config import POSE_OBS_DIM, PolicyConfig, RunConfig  # noqa: E402
+from dexwarp_rs.data import episodes  # noqa: E402
+from dexwarp_rs.learn import gym_env  # noqa: E402
+from dexwarp_rs.learn.encoder import EmbeddingCache  # noqa: E402
+from dexwarp_rs.learn.policy import WarpPolicy  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -143,13 +145,13 @@ def test_same_step_autoreset_and_the_training_code_path(venv):
     # the new observations are those episodes' (the engine is deterministic)
     again, _ = venv.reset(options={"episodes": episodes1})
     np.testing.assert_array_equal(again, obs1)
-    # and the environment is the training path: train.observe / train.replay of the same episodes
+    # and the environment is the training path: episodes.observe / episodes.replay of the same episodes
     setup = venv.task.setup
-    observed = train.observe(setup.engine, setup.data, setup.object_ids, episodes0, 0.02, 20.0)
+    observed = episodes.observe(setup.engine, setup.data, setup.object_ids, episodes0, 0.02, 20.0)
     np.testing.assert_allclose(obs0[:, :POSE_OBS_DIM], observed.pose, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(obs0[:, POSE_OBS_DIM:], train.EmbeddingCache(setup.encoder, setup.data)(episodes0).double().numpy())
-    result = train.replay(setup.engine, setup.demo, observed, actions)
-    np.testing.assert_array_equal(train.episode_reward(result, "success_and_held"), reward)
+    np.testing.assert_array_equal(obs0[:, POSE_OBS_DIM:], EmbeddingCache(setup.encoder, setup.data)(episodes0).double().numpy())
+    result = episodes.replay(setup.engine, setup.demo, observed, actions)
+    np.testing.assert_array_equal(episodes.episode_reward(result, "success_and_held"), reward)
     np.testing.assert_array_equal(np.asarray(result["max_lift"]), final["max_lift"])
 
 
@@ -157,7 +159,7 @@ def test_schedule_sampling_is_dexwarp_trains_episode_list():
     cfg = small_config()
     env = gym_env.WarpVectorEnv(None, cfg, sampling="schedule")  # None: train's batch, 2 objects × 1 env
     counts = {n: env.task.setup.data.trajectory_count(n) for n in OBJECTS}
-    expected = lambda it: train.episode_schedule(OBJECTS, counts, it, 1, cfg.train.rotate_every, cfg.train.trajectory_pool)  # noqa: E731
+    expected = lambda it: episodes.episode_schedule(OBJECTS, counts, it, 1, cfg.train.rotate_every, cfg.train.trajectory_pool)  # noqa: E731
     _, info = env.reset(seed=0)
     assert env.num_envs == 2 and list(zip(info["object"], info["trajectory"].tolist())) == expected(0)
     _, _, _, _, info = env.step(np.zeros((2, 12)))
@@ -205,5 +207,5 @@ def test_bad_input_names_the_field(venv):
 def test_registered_with_gymnasium():
     env = gym.make_vec(gym_env.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", config=small_config())
     assert isinstance(env.unwrapped, gym_env.WarpVectorEnv) and env.num_envs == 2
-    assert gym.spec(gym_env.ENV_ID).entry_point == "dexwarp_rs.gym_env:WarpEnv"
+    assert gym.spec(gym_env.ENV_ID).entry_point == "dexwarp_rs.learn.gym_env:WarpEnv"
     env.close()

@@ -1,4 +1,4 @@
-"""dexwarp_rs.objects: object sets from GraspM3 meshdata, mesh files (CoACD, cached) and the built-in shapes."""
+"""dexwarp_rs.data.objects: object sets from GraspM3 meshdata, mesh files (CoACD, cached) and the built-in shapes."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import pytest
 import trimesh
 from scipy.spatial import ConvexHull
 
-from dexwarp_rs import data, objects, paths
+from dexwarp_rs.core import paths
+from dexwarp_rs.data import graspm3, objects
 
 
 def _need(path: Path | None, what: str) -> Path:
@@ -50,7 +51,7 @@ def test_from_graspm3_reads_pieces_and_samples_the_surface(meshdata):
     for name, pieces, pts in zip(objs.names, objs.pieces, objs.surface_points):
         files = list((meshdata / name / "coacd").glob("coacd_convex_piece_*.obj"))
         assert len(pieces) == len(files)
-        surface = data.load_meshdata(meshdata, name).surface
+        surface = graspm3.load_meshdata(meshdata, name).surface
         assert pts.shape == (512, 3)
         lo, hi = surface.vertices.min(axis=0), surface.vertices.max(axis=0)
         assert np.all(pts >= lo - 1e-12) and np.all(pts <= hi + 1e-12)
@@ -276,7 +277,7 @@ def _box_arrays() -> tuple[np.ndarray, np.ndarray]:
 def test_builtin_loads_the_generated_assets():
     folder = paths.assets_dir() / "objects" / "meshdata"
     if not folder.is_dir():
-        pytest.fail(f"{folder} is missing: run `python -m dexwarp_rs.shapes --out assets/objects`")
+        pytest.fail(f"{folder} is missing: run `python -m dexwarp_rs.data.shapes --out assets/objects`")
     objs = objects.builtin(n_samples=256)
     assert 24 <= len(objs) <= 32 and "bottle" in objs.names and objs.source.startswith("built-in shapes")
     assert all(p.shape == (256, 3) for p in objs.surface_points)

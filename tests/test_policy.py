@@ -7,8 +7,9 @@ import pytest
 import torch
 from scipy import integrate, stats
 
-from dexwarp_rs.config import PolicyConfig
-from dexwarp_rs.policy import WarpPolicy, pose_observation, tanh_gaussian_log_prob
+from dexwarp_rs.core.config import PolicyConfig
+from dexwarp_rs.data.episodes import pose_observation
+from dexwarp_rs.learn.policy import WarpPolicy, tanh_gaussian_log_prob
 
 torch.set_num_threads(1)
 

@@ -9,9 +9,9 @@ import pytest
 import torch
 from scipy import stats
 
-from dexwarp_rs.config import PolicyConfig, PPOConfig
-from dexwarp_rs.policy import WarpPolicy
-from dexwarp_rs.ppo import PPO, RolloutBatch, adapt_lr, gaussian_kl, standardise_advantages
+from dexwarp_rs.core.config import PolicyConfig, PPOConfig
+from dexwarp_rs.learn.policy import WarpPolicy
+from dexwarp_rs.learn.ppo import PPO, RolloutBatch, adapt_lr, gaussian_kl, standardise_advantages
 
 torch.set_num_threads(1)
 
@@ -188,7 +188,7 @@ def test_nonfinite_loss_skips_the_update(caplog):
     batch.log_prob[3] = float("nan")  # poisons every minibatch containing episode 3
     before = [p.detach().clone() for p in pol.parameters()]
     ppo = PPO(pol, PPOConfig(epochs=1, minibatches=1, adaptive_lr=False))
-    with caplog.at_level(logging.WARNING, logger="dexwarp_rs.ppo"):
+    with caplog.at_level(logging.WARNING, logger="dexwarp_rs.learn.ppo"):
         m = ppo.update(batch)
     assert m["nonfinite_skips"] == 1.0 and m["steps"] == 0.0 and m["nonfinite_skips_total"] == 1.0
     assert "non-finite loss" in caplog.text

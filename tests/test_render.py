@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dexwarp_rs import crosscheck as xc
-from dexwarp_rs import paths, render
+from dexwarp_rs.core import paths
+from dexwarp_rs.fidelity import crosscheck as xc
+from dexwarp_rs.fidelity import render
 
 BOTTLE = "bottle"  # a built-in object: rendering needs no reference data
 

@@ -1,4 +1,4 @@
-"""dexwarp_rs.replay: the states file of ``dexwarp replay --save-states`` (layout and applied targets against
+"""dexwarp_rs.fidelity.replay: the states file of ``dexwarp replay --save-states`` (layout and applied targets against
 Isaac's ``isaac_success_states.npz``), the label report, the object and episode selections, and the hand forward
 kinematics against the engine's own palm trace and Isaac's recorded contacts.
 
@@ -14,21 +14,24 @@ import pytest
 from scipy.stats import spearmanr
 
 from _support import skip_without_data
-from dexwarp_rs import cli, data, grasp_stats, objects, paths, replay
-from dexwarp_rs import engine as engine_mod
+from dexwarp_rs import cli
+from dexwarp_rs.core import engine as engine_mod
+from dexwarp_rs.core import paths
+from dexwarp_rs.data import graspm3, objects
+from dexwarp_rs.fidelity import grasp_stats, replay
 
 E2E_OBJECT = "sem-Battery-3f16a24e0f77a392f7aa33a9774f16af"  # Isaac: success, success, failure, failure first
 
 
-def graspm3():
+def graspm3_root():
     g3 = paths.graspm3_dir()
     if g3 is None:
         skip_without_data("GraspM3 sample not found (set $DEXWARP_DATA or provide ../shared/data)")
     return g3
 
 
-def fake_labels(entries: dict[tuple[str, int], str]) -> data.ReplayLabels:
-    return data.ReplayLabels({}, tuple(data.ReplayLabel(o, b, lbl, None, None, None, None, None)
+def fake_labels(entries: dict[tuple[str, int], str]) -> graspm3.ReplayLabels:
+    return graspm3.ReplayLabels({}, tuple(graspm3.ReplayLabel(o, b, lbl, None, None, None, None, None)
                                        for (o, b), lbl in entries.items()))
 
 
@@ -95,7 +98,7 @@ def test_half_selects_from_the_whole_folder():
 
 
 def test_cli_parses_the_new_options():
-    args = cli.build_parser().parse_args(["replay", "--half", "B", "--half-seed", "3", "--stride", "3",
+    args = cli.build_parser("replay").parse_args(["replay", "--half", "B", "--half-seed", "3", "--stride", "3",
                                           "--save-states", "s.npz", "--isaac-states", "i.npz",
                                           "--no-failure-features"])
     assert (args.half, args.half_seed, args.stride, args.save_states, args.isaac_states, args.no_failure_features) \
@@ -139,9 +142,9 @@ def test_label_report_bins_and_per_object_correlation():
 def test_piece0_area_share_matches_the_mesh_areas():
     import trimesh
 
-    g3 = graspm3()
+    g3 = graspm3_root()
     for name in ("sem-Battery-3f16a24e0f77a392f7aa33a9774f16af", "sem-ToiletPaper-f7cd7da83f3e045d3321831d2245cf06"):
-        md = data.load_meshdata(g3 / "meshdata", name)
+        md = graspm3.load_meshdata(g3 / "meshdata", name)
         areas = [trimesh.load(f, force="mesh").area for f in md.piece_files]
         assert replay.piece0_area_share(md.pieces) == pytest.approx(areas[0] / sum(areas), rel=1e-6)
 
@@ -171,7 +174,7 @@ def test_hand_fk_matches_the_engine_palm_trace():
 def test_distal_links_touch_the_object_in_isaac_grasps():
     """isaac-failure-features.md checks its FK on Isaac's successes: at frame 33 the distal links sit within
     ≈ 2 mm of the object's surface. The same with this FK, the engine's hull points and the CoACD pieces."""
-    g3 = graspm3()
+    g3 = graspm3_root()
     eng, label = engine_mod.make_engine(None, {"profile": "challenge"})
     if "official" not in label:
         skip_without_data("official O6 URDF not found")
@@ -183,7 +186,7 @@ def test_distal_links_touch_the_object_in_isaac_grasps():
     link_names = [ln["name"] for ln in hand["links"]]
     depths = []
     for i in np.flatnonzero(np.isin(z["object"], names)):
-        traj = data.load_trajectories(g3 / "trajectories" / f"{z['object'][i]}.npy")
+        traj = graspm3.load_trajectories(g3 / "trajectories" / f"{z['object'][i]}.npy")
         b = int(z["traj_index"][i])
         k = objs.index(str(z["object"][i]))
         planes = grasp_stats.piece_planes(objs.pieces[k])
@@ -203,7 +206,7 @@ def test_distal_links_touch_the_object_in_isaac_grasps():
 
 # --- end to end --------------------------------------------------------------------------------------------------
 def test_replay_saves_states_in_isaacs_layout_and_reports_the_comparison(tmp_path):
-    g3 = graspm3()
+    g3 = graspm3_root()
     isaac_path = g3 / "isaac_success_states.npz"
     states_path, json_path = tmp_path / "states.npz", tmp_path / "r.json"
     rc = cli.main(["replay", "--profile", "challenge", "--objects", E2E_OBJECT, "--max-per-object", "4",
@@ -228,7 +231,7 @@ def test_replay_saves_states_in_isaacs_layout_and_reports_the_comparison(tmp_pat
         for key in ("dof_pos", "target", "obj_pos", "obj_quat"):
             assert raw[key].dtype == ref[key].dtype, key
     assert [e["success"] for e in report["episodes"]] == ours["success"].tolist()
-    labels = data.load_labels(g3 / "isaac_replay_labels.json")
+    labels = graspm3.load_labels(g3 / "isaac_replay_labels.json")
     assert ours["label"].tolist() == [labels.get(E2E_OBJECT, int(b)).label for b in ours["traj_index"]]
 
     # Isaac's successes here: the same applied targets (commands + wrist z offset), the same canonical angle
@@ -259,10 +262,10 @@ def test_first_piece_share_reproduces_the_documented_isaac_correlates():
     """isaac-physx.md §4: Isaac's success by first-piece surface share, 31 % below 0.2 (24 objects), 27 % at
     0.2–0.45, 50 % at >= 0.7 (13 objects), Spearman +0.29 over the 58 objects with >= 5 labels. (Its 35 % at
     0.45–0.7 is 39 % here: 46 of 118; the other figures agree.)"""
-    g3 = graspm3()
-    labels = data.load_labels(g3 / "isaac_replay_labels.json")
-    names = data.list_objects(g3 / "trajectories")
-    shares = {n: replay.piece0_area_share(data.load_meshdata(g3 / "meshdata", n).pieces) for n in names}
+    g3 = graspm3_root()
+    labels = graspm3.load_labels(g3 / "isaac_replay_labels.json")
+    names = graspm3.list_objects(g3 / "trajectories")
+    shares = {n: replay.piece0_area_share(graspm3.load_meshdata(g3 / "meshdata", n).pieces) for n in names}
     ep = [(r.object, r.traj_index, r.label) for r in labels.records if r.label in ("success", "failure")
           and r.object in shares]
     rs = fake_set([o for o, _, _ in ep], [b for _, b, _ in ep])

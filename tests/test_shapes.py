@@ -1,4 +1,4 @@
-"""dexwarp_rs.shapes: the built-in objects (determinism, geometry, sizes) and their episodes (reset poses)."""
+"""dexwarp_rs.data.shapes: the built-in objects (determinism, geometry, sizes) and their episodes (reset poses)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
-from dexwarp_rs import data, objects, paths, shapes
+from dexwarp_rs.core import paths
+from dexwarp_rs.data import graspm3, objects, shapes
 
 COACD_KINDS = {"mug", "blob_star"}  # shapes whose pieces CoACD approximates; all others are exact
 
@@ -26,7 +27,7 @@ COACD_KINDS = {"mug", "blob_star"}  # shapes whose pieces CoACD approximates; al
 def assets() -> Path:
     folder = paths.assets_dir() / "objects"
     if not (folder / "meshdata").is_dir():
-        pytest.fail(f"{folder} is missing: run `python -m dexwarp_rs.shapes --out assets/objects`")
+        pytest.fail(f"{folder} is missing: run `python -m dexwarp_rs.data.shapes --out assets/objects`")
     return folder
 
 
@@ -136,7 +137,7 @@ def test_the_set_on_disk_is_exactly_the_generator_list(assets):
     catalog = json.loads((assets / "catalog.json").read_text())
     assert [e["name"] for e in catalog["objects"]] == names and catalog["seed"] == shapes.DEFAULT_SEED
     readme = (assets / "README.md").read_text()
-    assert "python -m dexwarp_rs.shapes --out assets/objects --seed 0" in readme
+    assert "python -m dexwarp_rs.data.shapes --out assets/objects --seed 0" in readme
     assert all(f"`{n}`" in readme for n in names)
 
 
@@ -161,7 +162,7 @@ def test_episode_files_have_fixed_zip_timestamps(assets):
 # --- geometry ----------------------------------------------------------------------------------------------------
 def test_surfaces_are_watertight_outward_and_normalised(assets):
     for spec in shapes.BUILTIN_SHAPES:
-        mesh = data.load_meshdata(assets / "meshdata", spec.name)
+        mesh = graspm3.load_meshdata(assets / "meshdata", spec.name)
         tm = trimesh.Trimesh(mesh.surface.vertices, mesh.surface.faces, process=False)
         assert tm.is_watertight and tm.is_winding_consistent, spec.name
         assert tm.volume > 0, f"{spec.name}: faces point inward"
@@ -174,7 +175,7 @@ def test_pieces_are_convex_and_cover_the_surface(assets, builtin):
     for spec in shapes.BUILTIN_SHAPES:
         pieces = builtin.pieces[builtin.index(spec.name)]
         samples = builtin.surface_points[builtin.index(spec.name)]
-        surface = data.load_meshdata(assets / "meshdata", spec.name).surface
+        surface = graspm3.load_meshdata(assets / "meshdata", spec.name).surface
         lo, hi = surface.vertices.min(axis=0), surface.vertices.max(axis=0)
         tol = 1e-3 if spec.kind in COACD_KINDS else 1e-9  # normalised units
         outside = np.full(len(samples), np.inf)
@@ -206,7 +207,7 @@ def test_the_mug_is_hollow_and_has_a_handle(assets, builtin):
     ro, height, wall, bottom, rho = (p["outer_diameter"] / 2, p["height"], p["wall"], p["bottom"],
                                      p["handle_radius"])
     ri = ro - wall
-    surface = data.load_meshdata(assets / "meshdata", "mug").surface
+    surface = graspm3.load_meshdata(assets / "meshdata", "mug").surface
     scale = shapes.load_builtin_episodes("mug").obj_scale[0]
     # physical frame: cup axis = z, bottom at z = 0, handle on +x; its bounding box starts at (−ro, −ro, 0)
     lo_norm = surface.vertices.min(axis=0)
@@ -233,7 +234,7 @@ def test_sizes_counts_and_file_budget(assets):
     assert 24 <= len(catalog) <= 32
     extents = []
     for spec in shapes.BUILTIN_SHAPES:
-        surface = data.load_meshdata(assets / "meshdata", spec.name).surface
+        surface = graspm3.load_meshdata(assets / "meshdata", spec.name).surface
         scale = shapes.load_builtin_episodes(spec.name).obj_scale
         assert np.all(scale == scale[0]) and scale[0] == pytest.approx(catalog[spec.name]["obj_scale"])
         largest = float((surface.vertices.max(axis=0) - surface.vertices.min(axis=0)).max() * scale[0])
@@ -249,7 +250,7 @@ def test_sizes_counts_and_file_budget(assets):
 
 
 def test_the_bottle_has_its_documented_size(assets):
-    surface = data.load_meshdata(assets / "meshdata", "bottle").surface
+    surface = graspm3.load_meshdata(assets / "meshdata", "bottle").surface
     extent = (surface.vertices.max(axis=0) - surface.vertices.min(axis=0)) * shapes.load_builtin_episodes(
         "bottle").obj_scale[0]
     p = shapes.shape_spec("bottle").params

@@ -8,24 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from _support import absolute_paths, write_test_demo
 
-from dexwarp_rs.config import EncoderConfig, PolicyConfig, PPOConfig, PretrainConfig, RunConfig
-from dexwarp_rs.encoder import pretrain, save_encoder
-from dexwarp_rs.train import (
-    CHECKPOINT_FILE,
-    CSV_FIELDS,
-    Trainer,
-    _cli_config,
-    demo_from_record,
-    episode_reward,
-    episode_schedule,
-    load_checkpoint,
-    held_out_split,
-    load_training_data,
-    recorded_file,
-)
-from dexwarp_rs import paths
+from _support import absolute_paths, write_test_demo
+from dexwarp_rs.core import paths
+from dexwarp_rs.core.config import EncoderConfig, PolicyConfig, PPOConfig, PretrainConfig, RunConfig
+from dexwarp_rs.data.episodes import episode_reward, episode_schedule, held_out_split, load_training_data
+from dexwarp_rs.learn import train
+from dexwarp_rs.learn.checkpoint import CHECKPOINT_FILE, demo_from_record, load_checkpoint, recorded_file
+from dexwarp_rs.learn.encoder import pretrain, save_encoder
+from dexwarp_rs.learn.train import CSV_FIELDS, Trainer, _cli_config
 
 torch.set_num_threads(1)
 
@@ -113,7 +104,7 @@ def demo_path(tmp_path_factory):
 @pytest.fixture(scope="module")
 def encoder_path(tmp_path_factory, demo_path):
     """A small encoder pretrained for a few epochs on two clouds (its quality is irrelevant here)."""
-    from dexwarp_rs import objects
+    from dexwarp_rs.data import objects
 
     cfg = EncoderConfig(num_points=64, point_mlp=(16, 32), decoder_hidden=(32,))
     clouds = list(objects.builtin(list(TRAIN_OBJECTS)).surface_points)
@@ -303,8 +294,6 @@ def test_lr_override_on_resume(full_run):
 def test_cli_config_rules(full_run):
     import argparse
 
-    from dexwarp_rs import train
-
     parser = argparse.ArgumentParser()
     train.register(parser.add_subparsers())
     out, _, _ = full_run
@@ -331,8 +320,6 @@ def test_bad_checkpoint_files(tmp_path):
 def test_cli_train_then_resume(tmp_path, encoder_path, capsys):
     """`dexwarp train --config` and `dexwarp train --resume` through the command-line entry point."""
     import argparse
-
-    from dexwarp_rs import train
 
     cfg = tiny_config(tmp_path / "run", encoder_path, 1)
     cfg.train.checkpoint_every = 10

@@ -16,15 +16,20 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from . import _native, paths
+from .. import _native
+from . import paths
 
 COMMAND_DIM = 12
 DEFAULT_CHUNK = 256  # episodes per native call: large enough to keep every core busy, small enough for memory
+
+# What makes a run's engine: `make_engine` or a stand-in with its signature, (hand, config) → (engine, hand label).
+EngineFactory = Callable[..., tuple[_native.Engine, str]]
 
 
 def make_engine(hand: str | os.PathLike[str] | None = None,

@@ -30,7 +30,7 @@ DATA_ENV = "DEXWARP_DATA"
 ASSETS_ENV = "DEXWARP_ASSETS"
 CACHE_ENV = "DEXWARP_CACHE"
 
-_PACKAGE_DIR = Path(__file__).resolve().parent
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # the dexwarp_rs folder (this module is in dexwarp_rs/core)
 
 # Relative locations inside the data folder (its README.md) and the assets folder.
 OFFICIAL_HAND_RELPATH = Path("linkerhand_o6/right/linkerhand_o6_right6d.urdf")

@@ -20,7 +20,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from . import _native
+from .. import _native
 
 # --- constants of the data (task-spec §7.1) -------------------------------------------------------------------
 GRASPM3_FRAMES = 70  # T: frames per trajectory (frame 0 = reset pose, frames 1..69 replayed), task-spec §7.1

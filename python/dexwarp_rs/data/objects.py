@@ -6,7 +6,7 @@ Three sources:
 * ``from_graspm3``: GraspM3 meshdata folders (``<code>/coacd/``: CoACD pieces and ``decomposed.obj``);
 * ``from_mesh_files``: any mesh file trimesh reads (OBJ, STL, PLY, GLB, ...), normalised like GraspM3 and
   convex-decomposed with CoACD; decompositions are cached on disk by content hash;
-* ``builtin``: the project's generated shapes in ``assets/objects/`` (see ``dexwarp_rs.shapes``).
+* ``builtin``: the project's generated shapes in ``assets/objects/`` (see ``dexwarp_rs.data.shapes``).
 
 Normalised frame (as GraspM3's meshdata, task-spec §5.1): the bounding-box centre is at the origin and the
 bounding-box diagonal is 2, so a mesh's size in its own units is ``file_scale`` = half its diagonal.
@@ -25,7 +25,9 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from . import data, paths
+from .. import _native
+from ..core import paths
+from . import graspm3
 
 DEFAULT_SAMPLES = 2048  # surface samples per object, as the challenge's point caches (task-spec §5.3, §10)
 POLICY_POINTS = 512  # points of the policy's object cloud (method.md §4)
@@ -120,7 +122,7 @@ class ObjectSet:
         i = self.index(key) if isinstance(key, str) else int(key)
         return point_cloud(self.surface_points[i], n=n, seed=seed, scale=scale)
 
-    def register(self, engine: Any) -> list[int]:
+    def register(self, engine: _native.Engine) -> list[int]:
         """Register every object with an engine (``engine.register_object(name, pieces, surface_points)``, in
         set order); returns the engine's ids."""
         return [int(engine.register_object(name, list(pieces), pts))
@@ -153,7 +155,7 @@ def object_seed(seed: int, name: str) -> int:
 def from_graspm3(meshdata_dir: str | os.PathLike[str], names: Sequence[str] | None = None,
                  n_samples: int = DEFAULT_SAMPLES, seed: int = 0, source: str | None = None) -> ObjectSet:
     """Objects from a GraspM3-layout meshdata folder (``<name>/coacd/`` per object; see
-    ``data.load_meshdata``). ``names=None`` takes every object folder, sorted. Surface samples are drawn on
+    ``graspm3.load_meshdata``). ``names=None`` takes every object folder, sorted. Surface samples are drawn on
     ``decomposed.obj``."""
     folder = Path(meshdata_dir)
     if not folder.is_dir():
@@ -164,19 +166,19 @@ def from_graspm3(meshdata_dir: str | os.PathLike[str], names: Sequence[str] | No
             raise FileNotFoundError(f"{folder}: no object folders (<name>/coacd/)")
     pieces, samples = [], []
     for name in names:
-        mesh = data.load_meshdata(folder, name)
+        mesh = graspm3.load_meshdata(folder, name)
         pieces.append(mesh.pieces)
-        samples.append(data.surface_samples(mesh.surface, n_samples, object_seed(seed, name)))
+        samples.append(graspm3.surface_samples(mesh.surface, n_samples, object_seed(seed, name)))
     return ObjectSet(tuple(names), tuple(pieces), tuple(samples), source or f"GraspM3 meshdata ({folder})")
 
 
 def builtin(names: Sequence[str] | None = None, n_samples: int = DEFAULT_SAMPLES, seed: int = 0) -> ObjectSet:
-    """The project's built-in generated shapes, ``assets/objects/meshdata`` (made by ``dexwarp_rs.shapes``;
+    """The project's built-in generated shapes, ``assets/objects/meshdata`` (made by ``dexwarp_rs.data.shapes``;
     their reset poses, scales and rotations are in ``assets/objects/episodes``)."""
     folder = paths.assets_dir() / "objects" / "meshdata"
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: built-in objects are missing; generate them with "
-                                "`python -m dexwarp_rs.shapes --out assets/objects`")
+                                "`python -m dexwarp_rs.data.shapes --out assets/objects`")
     return from_graspm3(folder, names, n_samples, seed, source=f"built-in shapes ({folder})")
 
 
@@ -184,7 +186,7 @@ def builtin(names: Sequence[str] | None = None, n_samples: int = DEFAULT_SAMPLES
 @dataclass(frozen=True)
 class _Prepared:
     pieces: tuple[np.ndarray, ...]
-    surface: data.Surface
+    surface: graspm3.Surface
     file_scale: float
 
 
@@ -248,7 +250,7 @@ def _load_cached(path: Path) -> _Prepared | None:
             flat = z["piece_vertices"]
             split = np.split(flat, np.cumsum(sizes)[:-1])
             return _Prepared(tuple(np.array(p) for p in split),
-                             data.Surface(np.array(z["surface_vertices"]), np.array(z["surface_faces"])),
+                             graspm3.Surface(np.array(z["surface_vertices"]), np.array(z["surface_faces"])),
                              float(z["file_scale"]))
     except Exception as exc:  # corrupt / partial cache entry: recompute it
         warnings.warn(f"{path}: ignoring unreadable cache entry ({exc})", stacklevel=3)
@@ -265,7 +267,7 @@ def _store_cached(path: Path, prepared: _Prepared) -> None:
     os.replace(tmp, path)  # atomic: a concurrent reader sees the old file or the whole new one
 
 
-def load_mesh_file(path: str | os.PathLike[str]) -> data.Surface:
+def load_mesh_file(path: str | os.PathLike[str]) -> graspm3.Surface:
     """The triangles of a mesh file (any format trimesh reads; scenes are flattened with their transforms)."""
     import trimesh
 
@@ -282,12 +284,12 @@ def load_mesh_file(path: str | os.PathLike[str]) -> data.Surface:
         raise ValueError(f"{path}: the file has no triangles")
     if not np.all(np.isfinite(vertices)):
         raise ValueError(f"{path}: non-finite vertex coordinates")
-    return data.Surface(vertices, faces)
+    return graspm3.Surface(vertices, faces)
 
 
 def prepare_mesh_file(path: str | os.PathLike[str], cache_dir: str | os.PathLike[str] | None = None,
                       threshold: float = COACD_THRESHOLD, max_pieces: int = COACD_MAX_PIECES,
-                      seed: int = COACD_SEED) -> tuple[tuple[np.ndarray, ...], data.Surface, float]:
+                      seed: int = COACD_SEED) -> tuple[tuple[np.ndarray, ...], graspm3.Surface, float]:
     """Normalise and decompose one mesh file: (pieces, normalised surface, file_scale). The result is cached
     in ``<cache_dir>/objects/<sha256>.npz``, the hash covering the file's bytes, the CoACD parameters and the
     coacd / trimesh versions; a cached result is returned without reading the mesh or running CoACD."""
@@ -307,7 +309,7 @@ def prepare_mesh_file(path: str | os.PathLike[str], cache_dir: str | os.PathLike
         pieces = decompose(vertices, surface.faces, threshold, max_pieces, seed)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from exc
-    prepared = _Prepared(pieces, data.Surface(vertices, surface.faces), file_scale)
+    prepared = _Prepared(pieces, graspm3.Surface(vertices, surface.faces), file_scale)
     _store_cached(entry, prepared)
     return prepared.pieces, prepared.surface, prepared.file_scale
 
@@ -332,6 +334,6 @@ def from_mesh_files(mesh_paths: Sequence[str | os.PathLike[str]], cache_dir: str
         obj_pieces, surface, file_scale = prepare_mesh_file(p, cache_dir, threshold, max_pieces)
         names.append(name)
         pieces.append(obj_pieces)
-        samples.append(data.surface_samples(surface, n_samples, object_seed(seed, name)))
+        samples.append(graspm3.surface_samples(surface, n_samples, object_seed(seed, name)))
         scales.append(file_scale)
     return ObjectSet(tuple(names), tuple(pieces), tuple(samples), "mesh files", tuple(scales))

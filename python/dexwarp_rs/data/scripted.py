@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _native, shapes
+from .. import _native
+from . import shapes
 
 # Frames of GraspM3's phase structure (task-spec §7.2 "Phase structure").
 FRAMES = 70

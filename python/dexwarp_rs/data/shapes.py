@@ -1,6 +1,6 @@
 """The generator of dexwarp's built-in objects and their episodes (reset poses, scales, rotations).
 
-``python -m dexwarp_rs.shapes --out assets/objects`` writes, deterministically for a seed:
+``python -m dexwarp_rs.data.shapes --out assets/objects`` writes, deterministically for a seed:
 
 * ``meshdata/<name>/coacd/``: ``coacd_convex_piece_<i>.obj`` (the convex pieces), ``decomposed.obj`` (the
   object's surface) and ``coacd_1.urdf`` (one body listing every piece), the layout of GraspM3's meshdata, in
@@ -36,7 +36,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import data, objects
+from ..core import paths
+from . import graspm3, objects
 
 DEFAULT_SEED = 0
 EPISODES_PER_OBJECT = 12
@@ -370,7 +371,7 @@ class BuiltShape:
     equal what loaders read), the physical scale and the file contents."""
 
     spec: ShapeSpec
-    surface: data.Surface
+    surface: graspm3.Surface
     pieces: tuple[np.ndarray, ...]
     scale: float
     files: dict[str, str] = field(default_factory=dict)  # relative path → text
@@ -404,13 +405,15 @@ def _round(v: np.ndarray) -> np.ndarray:
 
 
 def obj_text(vertices: np.ndarray, faces: np.ndarray, name: str) -> str:
+    # The header keeps the generator's name from when the shipped meshes were written (dexwarp_rs.shapes, now
+    # dexwarp_rs.data.shapes): renaming it would rewrite every shipped OBJ for a comment.
     lines = [f"# dexwarp built-in shape (dexwarp_rs.shapes), normalised frame", f"o {name}"]
     lines += [f"v {x:.{OBJ_DECIMALS}f} {y:.{OBJ_DECIMALS}f} {z:.{OBJ_DECIMALS}f}" for x, y, z in vertices]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
     return "\n".join(lines) + "\n"
 
 
-def _parse_obj_text(text: str) -> data.Surface:
+def _parse_obj_text(text: str) -> graspm3.Surface:
     v, f = [], []
     for line in text.splitlines():
         parts = line.split()
@@ -418,7 +421,7 @@ def _parse_obj_text(text: str) -> data.Surface:
             v.append([float(x) for x in parts[1:4]])
         elif parts and parts[0] == "f":
             f.append([int(x) - 1 for x in parts[1:4]])
-    return data.Surface(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64).reshape(-1, 3))
+    return graspm3.Surface(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64).reshape(-1, 3))
 
 
 def urdf_text(n_pieces: int) -> str:
@@ -487,14 +490,14 @@ def make_episodes(shape: BuiltShape, count: int = EPISODES_PER_OBJECT, seed: int
     """Reset poses for one object (see the module docstring for the rule)."""
     rng = np.random.default_rng(objects.object_seed(seed, "episodes:" + shape.spec.name))
     # The engine spawns from the samples objects.builtin() draws; use the same ones.
-    samples = data.surface_samples(shape.surface, SPAWN_SAMPLES, objects.object_seed(0, shape.spec.name))
+    samples = graspm3.surface_samples(shape.surface, SPAWN_SAMPLES, objects.object_seed(0, shape.spec.name))
     ups = up_quota(shape.spec.ups, count)
     order = rng.permutation(len(ups))
     commands, rotations, min_zs, distances = [], [], [], []
     for i in order:
         yaw = rng.uniform(-math.pi, math.pi)
-        rot = data.rotation_z(yaw) @ up_rotation(ups[i])
-        min_z = float(data.spawn_min_z(samples, rot, shape.scale))
+        rot = graspm3.rotation_z(yaw) @ up_rotation(ups[i])
+        min_z = float(graspm3.spawn_min_z(samples, rot, shape.scale))
         centre = np.array([0.0, 0.0, -min_z])  # settled object centre, trajectory frame (task-spec §2)
         world = centre + (samples @ rot.T) * shape.scale
         for _ in range(1000):
@@ -528,7 +531,7 @@ def _reset_pose(rng: np.random.Generator, centre: np.ndarray, surface: np.ndarra
     clearance = np.min(np.linalg.norm(proxy[:, None, :] - surface[None, :, :], axis=-1))
     if proxy[:, 2].min() < TABLE_CLEARANCE or clearance < OBJECT_CLEARANCE:
         return None, 0.0
-    angles = data.matrix_to_euler_xyz(rot)
+    angles = graspm3.matrix_to_euler_xyz(rot)
     cmd = np.concatenate([[0.0, wrist[1], wrist[2] - WRIST_Z_OFFSET], angles, OPEN_FINGERS])
     return cmd, float(np.min(np.linalg.norm(surface - wrist, axis=1)))
 
@@ -594,13 +597,13 @@ def load_episodes(path: str | Path) -> Episodes:
                 raise ValueError(f"{path}: {key!r} has non-finite values")
             arrays[key] = arr
     k = arrays["reset_command"].shape[0] if arrays["reset_command"].ndim == 2 else -1
-    expect = {"reset_command": (k, data.COMMAND_DIM), "obj_rotmat": (k, 3, 3), "obj_scale": (k,), "min_z": (k,),
+    expect = {"reset_command": (k, graspm3.COMMAND_DIM), "obj_rotmat": (k, 3, 3), "obj_scale": (k,), "min_z": (k,),
               "surface_distance": (k,)}
     for key, shape in expect.items():
         if k < 1 or arrays[key].shape != shape:
             raise ValueError(f"{path}: {key!r} must have shape {shape if k >= 1 else '(K >= 1, 12)'}, "
                              f"got {arrays[key].shape}")
-    data._check_rotations(arrays["obj_rotmat"], f"{path}: 'obj_rotmat'")
+    graspm3._check_rotations(arrays["obj_rotmat"], f"{path}: 'obj_rotmat'")
     if np.any(arrays["obj_scale"] <= 0):
         raise ValueError(f"{path}: 'obj_scale' must be > 0")
     return Episodes(path.stem, **arrays, path=path)
@@ -608,8 +611,6 @@ def load_episodes(path: str | Path) -> Episodes:
 
 def load_builtin_episodes(name: str) -> Episodes:
     """The episodes of built-in object ``name`` from ``assets/objects/episodes``."""
-    from . import paths
-
     return load_episodes(paths.assets_dir() / "objects" / "episodes" / f"{name}.npz")
 
 
@@ -670,10 +671,10 @@ def readme_text(entries: list[dict[str, Any]], seed: int, count: int) -> str:
         f"{e['obj_scale']:.4f} | {e['pieces']} | {' '.join(e['up_axes'])} | {e['note']} |" for e in entries)
     return f"""# Built-in objects
 
-Generated by `python -m dexwarp_rs.shapes --out assets/objects --seed {seed}` (module
-`python/dexwarp_rs/shapes.py`; deterministic: the same seed gives the same bytes). Do not edit by hand.
+Generated by `python -m dexwarp_rs.data.shapes --out assets/objects --seed {seed}` (module
+`python/dexwarp_rs/data/shapes.py`; deterministic: the same seed gives the same bytes). Do not edit by hand.
 
-Layout (the same as GraspM3's meshdata, so `dexwarp_rs.objects.from_graspm3` reads it; `objects.builtin()` does):
+Layout (the same as GraspM3's meshdata, so `dexwarp_rs.data.objects.from_graspm3` reads it; `objects.builtin()` does):
 
 - `meshdata/<name>/coacd/coacd_convex_piece_<i>.obj`: the convex pieces (collision shapes), in the order of
   `coacd_1.urdf` (piece 0 is the one the challenge gives the object friction);
@@ -684,7 +685,7 @@ Layout (the same as GraspM3's meshdata, so `dexwarp_rs.objects.from_graspm3` rea
   from the surface at x = 0, y > 0, palm facing the object centre, fingers at GraspM3's frame-0 values),
   `obj_rotmat` (K, 3, 3) (an axis-aligned "up" choice in GraspM3's proportions, times a random yaw),
   `obj_scale` (K,), and for reference `min_z` and `surface_distance` (K,); read with
-  `dexwarp_rs.shapes.load_episodes`;
+  `dexwarp_rs.data.shapes.load_episodes`;
 - `catalog.json`: the table below, machine-readable.
 
 Non-convex shapes (mug cups, star blobs) are decomposed with CoACD (seeded); all others have exact convex
@@ -699,7 +700,7 @@ demo object.
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m dexwarp_rs.shapes",
+    parser = argparse.ArgumentParser(prog="python -m dexwarp_rs.data.shapes",
                                      description="Generate dexwarp's built-in objects and their episodes.")
     parser.add_argument("--out", required=True, type=Path, help="output folder (assets/objects)")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)

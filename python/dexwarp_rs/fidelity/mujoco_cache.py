@@ -1,15 +1,15 @@
 """A folder of MuJoCo cross-check episodes, so a sweep of the rapier engine's settings runs MuJoCo once.
 
 The MuJoCo side of ``dexwarp crosscheck`` is a pure function of what it is given: the episode's generated
-MJCF (``crosscheck.build_mjcf`` of the hand description, the task parameters, the object's pieces, the
+MJCF (``mjmodel.build_mjcf`` of the hand description, the task parameters, the object's pieces, the
 episode's scale, rotation, mass, friction and the noslip sweeps), the task parameters the protocol reads
-(``crosscheck.TaskParams``), the commands and the spawn height. Rapier-only settings (``contact``, ``solver``,
+(``mjmodel.TaskParams``), the commands and the spawn height. Rapier-only settings (``contact``, ``solver``,
 ``divergence`` ...) change none of them, and MuJoCo runs on one thread, 1.4× slower per core than the engine
 (README "Speed"), so re-running it for every rapier variant is most of a sweep's time (README "Against
 MuJoCo"). Each entry's key hashes those inputs (not the MJCF text, which would cost a model build per hit) plus
-the MuJoCo version and the source of ``crosscheck.py``, so a change to the MuJoCo model or protocol code
-invalidates every entry; a setting that does reach MuJoCo changes the key and the episode runs again. A hit
-therefore returns exactly what a fresh run would.
+the MuJoCo version and the source of ``mjmodel.py`` and ``mjepisode.py``, so a change to the MuJoCo model or
+protocol code invalidates every entry; a setting that does reach MuJoCo changes the key and the episode runs again.
+A hit therefore returns exactly what a fresh run would.
 
 Entries are ``<key>.npz`` files (no pickles), written atomically; an entry that cannot be read is run again
 and rewritten, with a warning naming the file.
@@ -23,18 +23,36 @@ import json
 import os
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
+
+from ..data import graspm3
+from ..data.objects import ObjectSet
+from . import mjepisode, mjmodel
+from .mjepisode import Episode
 
 CACHE_FORMAT = 1  # bump when the stored layout changes
 _JSON_FIELDS = ("warnings",)  # dict-valued result fields, stored as JSON text
 
 
 def _source_digest() -> str:
-    from . import crosscheck
+    """The hash of the code a MuJoCo episode runs: the model (``mjmodel``) and the protocol (``mjepisode``)."""
+    h = hashlib.sha256()
+    for module in (mjmodel, mjepisode):
+        h.update(Path(str(module.__file__)).read_bytes())
+    return h.hexdigest()
 
-    return hashlib.sha256(Path(crosscheck.__file__).read_bytes()).hexdigest()
+
+class Scenario(Protocol):
+    """What the cache reads of a ``crosscheck.Scenario`` (``crosscheck`` imports this module, not the reverse)."""
+
+    hand_desc: dict[str, Any]
+    task_config: dict[str, Any]
+    objects: ObjectSet
+    noslip_iterations: int
+
+    def run_mujoco(self, episode: Episode, record: bool = False) -> dict[str, Any]: ...
 
 
 class MujocoCache:
@@ -49,15 +67,13 @@ class MujocoCache:
         self.hits = 0
         self.misses = 0
 
-    def key(self, scenario, episode, record: bool) -> str:
+    def key(self, scenario: Scenario, episode: Episode, record: bool) -> str:
         """The hash of everything ``scenario.run_mujoco(episode, record)`` reads: the inputs of its MJCF
-        (``crosscheck.build_mjcf`` is a function of the hand description, the task parameters, the object's
+        (``mjmodel.build_mjcf`` is a function of the hand description, the task parameters, the object's
         pieces, the episode's scale / rotation / mass / friction and the noslip sweeps, and its code is in the
         salt), the spawn height, the commands and whether the run records."""
-        from . import crosscheck, data
-
-        params = dataclasses.asdict(crosscheck.TaskParams.from_config(scenario.task_config))
-        min_z = data.spawn_min_z(scenario.objects.surface_points[episode.object_index], episode.rotation,
+        params = dataclasses.asdict(mjmodel.TaskParams.from_config(scenario.task_config))
+        min_z = graspm3.spawn_min_z(scenario.objects.surface_points[episode.object_index], episode.rotation,
                                  episode.scale)
         h = hashlib.sha256(self._salt.encode())
         for text in (json.dumps(params, sort_keys=True, default=list),
@@ -73,7 +89,7 @@ class MujocoCache:
             h.update(array.tobytes())
         return h.hexdigest()
 
-    def run(self, scenario, episode, record: bool) -> dict[str, Any]:
+    def run(self, scenario: Scenario, episode: Episode, record: bool) -> dict[str, Any]:
         """``scenario.run_mujoco(episode, record)``: the stored result when there is one, else run and stored."""
         key = self.key(scenario, episode, record)
         result = self.get(key)
@@ -126,6 +142,4 @@ class MujocoCache:
 
 
 def _mujoco_version() -> str:
-    from . import crosscheck
-
-    return crosscheck._mujoco().__version__
+    return mjmodel.import_mujoco().__version__

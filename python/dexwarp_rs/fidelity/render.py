@@ -4,7 +4,7 @@ The episode is simulated by the rapier engine with its trace recorded (``engine.
 record=...)``: palm pose, object pose and the 17 joint positions after every control step). The trace is
 then drawn by one of two backends:
 
-* ``mujoco``: the scene's MuJoCo model (``crosscheck.build_mjcf``, generated from the engine's own hand
+* ``mujoco``: the scene's MuJoCo model (``mjmodel.build_mjcf``, generated from the engine's own hand
   description) is used purely as a viewer: each frame sets the hand joints and the object pose from the
   trace, runs forward kinematics and renders offscreen. Needs an OpenGL platform for MuJoCo (``MUJOCO_GL``
   = ``egl`` or ``osmesa``). Probing and drawing both run in a subprocess with ``MUJOCO_GL`` set: MuJoCo
@@ -25,6 +25,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+
+from .crosscheck import Scenario, make_scenario
+from .mjmodel import HandSpec, build_mjcf
 
 GL_PLATFORMS = ("egl", "osmesa")  # MuJoCo's headless platforms, in order of preference
 GL_PROBE_TIMEOUT_S = 60.0
@@ -122,9 +125,9 @@ def _draw_mujoco_in_subprocess(xml: str, hand_desc: dict[str, Any], trace: dict[
         env = dict(os.environ, MUJOCO_GL=platform)
         if platform == "osmesa":
             env.setdefault("PYOPENGL_PLATFORM", "osmesa")
-        package_parent = str(Path(__file__).resolve().parents[1])
+        package_parent = str(Path(__file__).resolve().parents[2])  # the folder holding dexwarp_rs
         env["PYTHONPATH"] = os.pathsep.join([package_parent] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-        cmd = [sys.executable, "-m", "dexwarp_rs.render", str(folder), str(Path(out).resolve()), str(size[0]),
+        cmd = [sys.executable, "-m", "dexwarp_rs.fidelity.render", str(folder), str(Path(out).resolve()), str(size[0]),
                str(size[1]), repr(float(fps))]
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
         if proc.returncode != 0:
@@ -151,11 +154,9 @@ def render_mujoco(trace: dict[str, Any], model, hand_desc: dict[str, Any], out: 
                   size: tuple[int, int] = DEFAULT_SIZE, fps: float = DEFAULT_FPS) -> int:
     """Draws a recorded trace with MuJoCo's offscreen renderer; returns the number of frames written.
 
-    ``model`` is the episode's scene (``crosscheck.build_model``); this process's MuJoCo must have been
+    ``model`` is the episode's scene (``mjmodel.build_model``); this process's MuJoCo must have been
     imported with a working ``MUJOCO_GL`` (``render_episode`` runs it in a child process that has one)."""
     import mujoco
-
-    from .crosscheck import HandSpec
 
     palm, obj, joints = _check_trace(trace)
     spec = HandSpec.parse(hand_desc)
@@ -245,7 +246,7 @@ def render_matplotlib(trace: dict[str, Any], out: Path, *, title: str = "", sett
     return len(frames)
 
 
-def render_episode(scenario, episode_index: int, out: Path, *, backend: str = "auto",
+def render_episode(scenario: Scenario, episode_index: int, out: Path, *, backend: str = "auto",
                    size: tuple[int, int] = DEFAULT_SIZE, fps: float = DEFAULT_FPS) -> dict[str, Any]:
     """Simulates one episode of a ``crosscheck.Scenario`` in the rapier engine with its trace recorded and
     draws it; returns the engine's result for the episode plus ``backend`` and ``frames``."""
@@ -258,9 +259,7 @@ def render_episode(scenario, episode_index: int, out: Path, *, backend: str = "a
     row = {k: (v[0] if isinstance(v, (np.ndarray, list)) and len(v) == 1 else v) for k, v in result.items()
            if not k.startswith("trace_")}
     if chosen == "mujoco":
-        from . import crosscheck
-
-        xml = crosscheck.build_mjcf(scenario.hand_desc, scenario.task_config,
+        xml = build_mjcf(scenario.hand_desc, scenario.task_config,
                                     scenario.objects.pieces[episode.object_index], episode.scale, episode.rotation,
                                     episode.mass, episode.friction)
         frames = _draw_mujoco_in_subprocess(xml, scenario.hand_desc, trace, out, platform, size, fps)
@@ -273,7 +272,7 @@ def render_episode(scenario, episode_index: int, out: Path, *, backend: str = "a
     return row
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     """Adds ``dexwarp render``."""
     p = subparsers.add_parser(
         "render", help="draw one episode of the rapier engine as an animated GIF",
@@ -308,18 +307,16 @@ def _parse_size(text: str) -> tuple[int, int]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from . import crosscheck
-
     size = _parse_size(args.size)
     if not (math.isfinite(args.fps) and args.fps > 0):
         raise SystemExit(f"--fps: expected a positive number, got {args.fps}")
     if args.episode < 0:
         raise SystemExit(f"--episode: expected >= 0, got {args.episode}")
     try:
-        scenario = crosscheck.make_scenario(hand=args.hand, meshdata=args.meshdata, trajectories=args.trajectories,
-                                            object_names=[args.object] if args.object else None,
-                                            max_episodes=args.episode + 1, profile=args.profile, mass=args.mass,
-                                            friction=args.friction, first_object_only=True)
+        scenario = make_scenario(hand=args.hand, meshdata=args.meshdata, trajectories=args.trajectories,
+                                 object_names=[args.object] if args.object else None,
+                                 max_episodes=args.episode + 1, profile=args.profile, mass=args.mass,
+                                 friction=args.friction, first_object_only=True)
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise SystemExit(f"dexwarp render: {exc}") from exc
     index = args.episode

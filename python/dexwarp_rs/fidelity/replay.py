@@ -27,23 +27,24 @@ from typing import Any
 
 import numpy as np
 
-from . import data, grasp_stats, objects, paths
+from ..core import engine as engine_mod
+from ..core import paths
+from ..data import graspm3, objects
+from . import grasp_stats
 
 
 @dataclass
 class ReplaySet:
     """Episodes of a replay: per episode its object name and trajectory index, and the engine batch;
-    ``canon_phi`` the canonicalisation angle (``data.canonical_yaw`` of the raw trajectory) per episode."""
+    ``canon_phi`` the canonicalisation angle (``graspm3.canonical_yaw`` of the raw trajectory) per episode."""
 
     names: list[str]
     traj_index: np.ndarray
-    batch: Any
+    batch: engine_mod.Batch
     canon_phi: np.ndarray | None = None
 
     def subset(self, idx: np.ndarray) -> ReplaySet:
         """The episodes ``idx`` (indices into this set), in that order."""
-        from . import engine as engine_mod
-
         idx = np.asarray(idx, dtype=np.int64)
         batch = engine_mod.Batch(**{k: v[idx] for k, v in self.batch.as_dict().items()})
         return ReplaySet([self.names[i] for i in idx], self.traj_index[idx], batch,
@@ -52,13 +53,11 @@ class ReplaySet:
 
 def build(traj_dir: Path, names: list[str], ids: dict[str, int], profile: str, mass: float, friction: float,
           max_per_object: int | None = None) -> ReplaySet:
-    from . import engine as engine_mod
-
     ep_names, idx, seqs, scale, rot, phi = [], [], [], [], [], []
     for name in names:
-        raw = data.load_trajectories(traj_dir / f"{name}.npy")
+        raw = graspm3.load_trajectories(traj_dir / f"{name}.npy")
         traj = raw.canonicalised(rewrap=profile == "challenge")
-        yaw = data.canonical_yaw(raw.grasp_seqs)
+        yaw = graspm3.canonical_yaw(raw.grasp_seqs)
         count = len(traj) if max_per_object is None else min(len(traj), max_per_object)
         for b in range(count):
             ep_names.append(name)
@@ -257,7 +256,7 @@ def _frames(trace: np.ndarray, frames: int = STATE_FRAMES) -> np.ndarray:
 
 
 def engine_states(rs: ReplaySet, res: dict[str, Any], layout: dict[str, np.ndarray],
-                  labels: data.ReplayLabels | None) -> dict[str, np.ndarray]:
+                  labels: graspm3.ReplayLabels | None) -> dict[str, np.ndarray]:
     """The recorded episodes' states in the layout of ``isaac_success_states.npz`` (``../shared/data/README.md``),
     rows in episode order. The engine's ``trace_joint_pos`` is already in Isaac's DOF order (``dof_names``).
     Rows after a divergence are NaN (the engine's traces), and so are frames an episode did not reach.
@@ -311,7 +310,7 @@ def piece0_area_share(pieces: list[np.ndarray] | tuple[np.ndarray, ...]) -> floa
     return float(areas[0] / sum(areas))
 
 
-def label_report(rs: ReplaySet, res: dict[str, Any], labels: data.ReplayLabels,
+def label_report(rs: ReplaySet, res: dict[str, Any], labels: graspm3.ReplayLabels,
                  shares: dict[str, float]) -> dict[str, Any]:
     """On the labelled (success/failure) episodes: ``grasp_stats.label_metrics``, AUC of final and max lift,
     Spearman of per-object success rates (objects with >= MIN_LABELS_PER_OBJECT labels) and the success rates
@@ -361,7 +360,7 @@ def failure_features(rs: ReplaySet, idx: np.ndarray, objs: objects.ObjectSet, ha
                      cfg: dict[str, Any]) -> list[dict[str, Any]]:
     """``grasp_stats.commanded_contacts`` of episodes ``idx``: the commanded trajectory (frame 0 the reset pose,
     then the plan) against the object's CoACD pieces at rest, (0, 0, table − min_z) with the episode's
-    (canonicalised) rotation and scale; min_z from the surface samples (``data.spawn_min_z``)."""
+    (canonicalised) rotation and scale; min_z from the surface samples (``graspm3.spawn_min_z``)."""
     b = rs.batch
     top = float(cfg["scene"]["table_size"][2])
     planes: dict[str, Any] = {}
@@ -372,7 +371,7 @@ def failure_features(rs: ReplaySet, idx: np.ndarray, objs: objects.ObjectSet, ha
         if name not in planes:
             planes[name] = grasp_stats.piece_planes(objs.pieces[k])
         scale, rot = float(b.scale[i]), b.rotation[i]
-        pos = np.array([0.0, 0.0, top - data.spawn_min_z(objs.surface_points[k], rot, scale)])
+        pos = np.array([0.0, 0.0, top - graspm3.spawn_min_z(objs.surface_points[k], rot, scale)])
         cmds = np.concatenate([b.reset_command[i][None], b.plans[i, : b.lengths[i]]])
         out.append(grasp_stats.commanded_contacts(hand, cmds, float(cfg["scene"]["wrist_z_offset"]), planes[name],
                                                   scale, pos, rot))
@@ -442,7 +441,7 @@ def select_objects(all_names: list[str], requested: list[str] | None, half: str,
     return names, chosen
 
 
-def select_episodes(rs: ReplaySet, labels: data.ReplayLabels | None, stride: int) -> ReplaySet:
+def select_episodes(rs: ReplaySet, labels: graspm3.ReplayLabels | None, stride: int) -> ReplaySet:
     """Every ``stride``-th episode: of the labelled (success/failure) ones when there are labels (the
     selection of ``benchmarks/fidelity_sweep.py --stride``), else of all; ``stride`` 1 keeps everything."""
     if stride < 1:
@@ -459,12 +458,10 @@ def select_episodes(rs: ReplaySet, labels: data.ReplayLabels | None, stride: int
 
 
 def run(args: argparse.Namespace) -> int:
-    from . import engine as engine_mod
-
     if not args.meshdata or not args.trajectories:
         raise SystemExit("replay: --meshdata and --trajectories are required (no $DEXWARP_DATA/graspm3 found)")
     traj_dir = Path(args.trajectories)
-    all_names = data.list_objects(traj_dir)
+    all_names = graspm3.list_objects(traj_dir)
     names, half_names = select_objects(all_names, args.objects, args.half, args.half_seed)
     overrides = json.loads(Path(args.config).read_text()) if args.config else {}
     engine, hand_label = engine_mod.make_engine(args.hand, {"profile": args.profile, **overrides})
@@ -472,11 +469,11 @@ def run(args: argparse.Namespace) -> int:
     ids = dict(zip(objs.names, objs.register(engine)))
     cfg = engine.task_config()
     hand = engine.describe_hand()
-    labels = data.load_labels(args.labels) if args.labels else None
+    labels = graspm3.load_labels(args.labels) if args.labels else None
     rs = build(traj_dir, names, ids, args.profile, cfg["object"]["default_mass"], cfg["object"]["default_friction"],
                args.max_per_object)
     rs = select_episodes(rs, labels, args.stride)
-    traces = data.load_success_traces(args.traces) if args.traces else {}
+    traces = graspm3.load_success_traces(args.traces) if args.traces else {}
     lab = [labels.get(n, int(b)) if labels is not None else None for n, b in zip(rs.names, rs.traj_index)]
     isaac_ok = np.array([x is not None and x.label == "success" for x in lab], dtype=bool)
     # Traces of Isaac's successes feed the height-trace and in-grasp comparisons; --save-states needs every one.

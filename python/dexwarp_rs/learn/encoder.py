@@ -11,7 +11,8 @@ as PointNet (Qi et al. 2017) without the input/feature transform nets. Decoder: 
 to N × 3 points. Loss: the symmetric Chamfer distance with squared Euclidean point distances.
 
 At use, the cloud is ``objects.point_cloud`` (the same fixed indices every call) scaled by the episode's
-``obj_scale``: the network sees the object's size as well as its shape.
+``obj_scale``: the network sees the object's size as well as its shape. ``EmbeddingCache`` computes that
+embedding once per (object, trajectory) episode of a run's ``episodes.TrainingData``.
 
 Files: ``pointnet_encoder.pt`` (format tag, architecture, encoder weights) and ``pointnet_encoder.json``
 (identity, data, epochs, final loss, seed). The identity is a SHA-256 over the architecture and the
@@ -35,7 +36,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from .config import ConfigError, EncoderConfig, PretrainConfig, load_config
+from ..core import paths
+from ..core.config import ConfigError, EncoderConfig, PretrainConfig, load_config
+from ..data import objects
+from ..data.episodes import TrainingData
 
 __all__ = [
     "ENCODER_FILE",
@@ -48,6 +52,7 @@ __all__ = [
     "encoder_identity",
     "save_encoder",
     "load_encoder",
+    "EmbeddingCache",
     "pretrain",
     "register",
 ]
@@ -229,6 +234,23 @@ def _atomic_torch_save(obj: Any, path: Path) -> None:
     os.replace(tmp, path)
 
 
+class EmbeddingCache:
+    """The frozen embedding of each (object, trajectory) cloud at the trajectory's scale, computed once."""
+
+    def __init__(self, encoder: FrozenPointEncoder, data: TrainingData):
+        self.encoder = encoder
+        self.data = data
+        self._cache: dict[tuple[str, int], torch.Tensor] = {}
+
+    def __call__(self, episodes: list[tuple[str, int]]) -> torch.Tensor:
+        missing = [e for e in dict.fromkeys(episodes) if e not in self._cache]
+        if missing:
+            clouds = np.stack([self.data.objects.point_cloud(name, n=self.encoder.num_points, scale=float(self.data.scale[name][t])) for name, t in missing])
+            for key, row in zip(missing, self.encoder.embed(clouds)):
+                self._cache[key] = row
+        return torch.stack([self._cache[e] for e in episodes])
+
+
 # ------------------------------------------------------------------------------------------------
 # Pretraining
 # ------------------------------------------------------------------------------------------------
@@ -323,8 +345,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _collect_clouds(meshdata: list[str], builtin: bool) -> tuple[list[np.ndarray], dict[str, Any]]:
     """Unit-scale (normalised mesh frame) surface samples of the built-in objects and the given GraspM3-layout sets."""
-    from . import objects, paths
-
     sets = []
     if builtin:
         sets.append(objects.builtin())

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -34,10 +35,15 @@ from typing import Any, Iterable
 import numpy as np
 import torch
 
-from .config import EvalConfig, RunConfig
-from .encoder import load_encoder
+from .. import _native
+from ..core import engine as engine_mod
+from ..core import paths
+from ..core.config import EvalConfig, RunConfig
+from ..data.demo import Demo
+from ..data.episodes import TrainingData, load_training_data, observe, replay
+from .checkpoint import demo_from_record, load_checkpoint, recorded_file
+from .encoder import EmbeddingCache, load_encoder
 from .policy import WarpPolicy
-from .train import EmbeddingCache, TrainingData, demo_from_record, load_checkpoint, load_training_data, observe, recorded_file, replay
 
 __all__ = ["TRACKS", "track_physics", "evaluate", "summarise", "write_per_object_csv", "success_chart", "write_success_chart", "register"]
 
@@ -88,9 +94,9 @@ def summarise(episodes: list[tuple[str, int]], outcome: dict[str, np.ndarray], s
 def evaluate(
     policy: WarpPolicy,
     embed: EmbeddingCache,
-    demo: Any,
+    demo: Demo,
     data: TrainingData,
-    engine: Any,
+    engine: _native.Engine,
     object_ids: dict[str, int],
     cfg: EvalConfig,
     tracks: Iterable[str] = TRACKS,
@@ -259,10 +265,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_eval(args: argparse.Namespace) -> int:
-    import dataclasses
-
-    from . import engine as engine_mod, paths
-
     ckpt = load_checkpoint(args.checkpoint, allow_model=True)
     cfg = RunConfig.from_dict(ckpt["config"], source=f"checkpoint {args.checkpoint}")
     overrides = {"chunk": args.chunk, "max_trajectories": args.max_trajectories, "seed": args.seed}

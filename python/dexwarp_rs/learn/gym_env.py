@@ -1,7 +1,7 @@
 """Gymnasium environments of the warp task: one step = one warp action of the demo, replayed open loop.
 
 The task is the one `dexwarp train` optimises (method.md §3–5), through the same code path
-(`train.setup_run`, `train.observe`, `train.replay`, `train.episode_reward`):
+(`train.setup_run`, `episodes.observe`, `episodes.replay`, `episodes.episode_reward`):
 
     reset:  sample (object, trajectory) episodes → engine.observe (reset + warm-up)
             observation = [palm pose (7), object pose (7), frozen encoder embedding of the object cloud (D)]
@@ -10,7 +10,7 @@ The task is the one `dexwarp train` optimises (method.md §3–5), through the s
             diverged episode; every episode terminates (terminated = True, truncated = False)
 
 Observation (float64, 14 + D): what `policy.WarpPolicy` sees: `obs[:, :14]` is its `pose` input
-(`policy.pose_observation`: positions, xyzw quaternions with w ≥ 0) and `obs[:, 14:]` its `embedding` input
+(`episodes.pose_observation`: positions, xyzw quaternions with w ≥ 0) and `obs[:, 14:]` its `embedding` input
 (the frozen `encoder` features of the object's cloud at the episode's scale; D = the encoder's latent size,
 256 for the built-in encoder). Action: a = tanh(ã) as the policy outputs it, float64 in [−1, 1]¹².
 
@@ -25,7 +25,7 @@ step's outcome in `infos["final_info"]`. The outcome keys ("success", "held", "d
 Sampling (`sampling=`): "uniform" (default): each sub-environment draws an object uniformly from the split
 and a trajectory uniformly from that object's pool (the first `train.trajectory_pool` trajectories, 0 = all),
 from its own generator (seed s gives sub-environment i the seed s + i, as Gymnasium's vector envs do);
-"schedule": exactly `dexwarp train`'s episode list (`train.episode_schedule`, iteration 0 at reset, one
+"schedule": exactly `dexwarp train`'s episode list (`episodes.episode_schedule`, iteration 0 at reset, one
 iteration per step; num_envs = objects × train.envs_per_object). Physics: the training physics
 (`train.mass`, `train.friction`), or `physics="hard"`: the hard evaluation track's per-episode draws.
 
@@ -46,10 +46,14 @@ try:
     from gymnasium.utils import seeding
     from gymnasium.vector.utils import batch_space
 except ImportError as exc:  # an optional dependency: say how to get it
-    raise ImportError(f"dexwarp_rs.gym_env needs gymnasium: pip install 'dexwarp[gym]' ({exc})") from None
+    raise ImportError(f"dexwarp_rs.learn.gym_env needs gymnasium: pip install 'dexwarp[gym]' ({exc})") from None
 
-from .config import ACTION_DIM, POSE_OBS_DIM, RunConfig, load_config
-from .train import EmbeddingCache, Observed, episode_reward, episode_schedule, load_checkpoint, observe, replay, setup_run
+from ..core.config import ACTION_DIM, POSE_OBS_DIM, RunConfig, load_config
+from ..core.engine import EngineFactory
+from ..data.episodes import Observed, episode_reward, episode_schedule, observe, replay
+from .checkpoint import load_checkpoint
+from .encoder import EmbeddingCache
+from .train import setup_run
 
 __all__ = ["ENV_ID", "WarpTask", "WarpEnv", "WarpVectorEnv", "SAMPLINGS", "SPLITS", "PHYSICS"]
 
@@ -92,7 +96,7 @@ class WarpTask:
         checkpoint: str | Path | None = None,
         split: str = "train",
         physics: str = "train",
-        engine_factory: Any = None,
+        engine_factory: EngineFactory | None = None,
     ):
         if split not in SPLITS:
             raise ValueError(f"split: {split!r} is not one of {list(SPLITS)}")
@@ -134,7 +138,7 @@ class WarpTask:
         return name, int(rng.integers(self.pool[name]))
 
     def schedule(self, iteration: int, num_envs: int) -> list[tuple[str, int]]:
-        """`dexwarp train`'s episode list of one iteration (train.episode_schedule)."""
+        """`dexwarp train`'s episode list of one iteration (episodes.episode_schedule)."""
         tc = self.cfg.train
         expected = len(self.names) * tc.envs_per_object
         if num_envs != expected:
@@ -225,7 +229,7 @@ class WarpVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int | None = None, config: RunConfig | str | Path | None = None, *, checkpoint: str | Path | None = None, split: str = "train", physics: str = "train", sampling: str = "uniform", engine_factory: Any = None):
+    def __init__(self, num_envs: int | None = None, config: RunConfig | str | Path | None = None, *, checkpoint: str | Path | None = None, split: str = "train", physics: str = "train", sampling: str = "uniform", engine_factory: EngineFactory | None = None):
         if sampling not in SAMPLINGS:
             raise ValueError(f"sampling: {sampling!r} is not one of {list(SAMPLINGS)}")
         if sampling == "schedule" and (split != "train" or physics != "train"):
@@ -320,7 +324,7 @@ class WarpEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, config: RunConfig | str | Path | None = None, *, checkpoint: str | Path | None = None, split: str = "train", physics: str = "train", engine_factory: Any = None):
+    def __init__(self, config: RunConfig | str | Path | None = None, *, checkpoint: str | Path | None = None, split: str = "train", physics: str = "train", engine_factory: EngineFactory | None = None):
         self.task = WarpTask(config, checkpoint=checkpoint, split=split, physics=physics, engine_factory=engine_factory)
         self.observation_space = self.task.observation_space()
         self.action_space = self.task.action_space()

@@ -1,11 +1,11 @@
 """The warp policy: separate actor and critic MLPs over (poses, projected frozen embedding), tanh-squashed Gaussian.
 
 §4 of the method. Observation, taken once after the reset warm-up: palm pose (7) and object pose (7)
-(position + quaternion xyzw) and the frozen PointNet embedding of the object cloud; a trainable linear
-map projects the embedding to z ∈ R¹²⁸. Actor and critic are separate MLPs [1024, 1024, 512, 512] with
-ELU and orthogonal initialisation (gains as cleanrl: √2 hidden, 0.01 actor head, 1.0 critic head). Each
-network has its own projection by default (`PolicyConfig.shared_projection`), so the two share no
-parameter and the value loss cannot shape the actor's input features.
+(position + quaternion xyzw, ``episodes.pose_observation``) and the frozen PointNet embedding of the object
+cloud; a trainable linear map projects the embedding to z ∈ R¹²⁸. Actor and critic are separate MLPs
+[1024, 1024, 512, 512] with ELU and orthogonal initialisation (gains as cleanrl: √2 hidden, 0.01 actor head, 1.0
+critic head). Each network has its own projection by default (`PolicyConfig.shared_projection`), so the two
+share no parameter and the value loss cannot shape the actor's input features.
 
 Action distribution: ã ~ N(μ(o), diag σ²) with a learned, state-independent log σ (σ₀ = 0.8), a = tanh(ã),
   log π(a | o) = Σᵢ [log N(ãᵢ; μᵢ, σᵢ) − log(1 − tanh(ãᵢ)² + ε)],
@@ -20,13 +20,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 from torch import nn
 
-from .config import ACTION_DIM, POSE_OBS_DIM, PolicyConfig
+from ..core.config import ACTION_DIM, POSE_OBS_DIM, PolicyConfig
 
-__all__ = ["WarpPolicy", "ActionSample", "tanh_gaussian_log_prob", "pose_observation", "orthogonal_linear"]
+__all__ = ["WarpPolicy", "ActionSample", "tanh_gaussian_log_prob", "orthogonal_linear"]
 
 _ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "tanh": nn.Tanh}
 
@@ -55,27 +54,6 @@ def tanh_gaussian_log_prob(pre_tanh: torch.Tensor, mean: torch.Tensor, log_std: 
     gauss = -((pre_tanh - mean) ** 2) / (2.0 * var) - log_std - 0.5 * math.log(2.0 * math.pi)
     jacobian = torch.log(1.0 - torch.tanh(pre_tanh) ** 2 + eps)
     return (gauss - jacobian).sum(-1)
-
-
-def pose_observation(palm_pose: np.ndarray, obj_pose: np.ndarray) -> np.ndarray:
-    """(N, 14) = [palm position, palm quaternion xyzw, object position, object quaternion xyzw].
-
-    Quaternions are put in the w ≥ 0 hemisphere: q and −q are the same rotation, and the policy should
-    see one observation per pose.
-    """
-    parts = []
-    for name, pose in (("palm_pose", palm_pose), ("obj_pose", obj_pose)):
-        pose = np.asarray(pose, dtype=np.float64)
-        if pose.ndim != 2 or pose.shape[1] != 7:
-            raise ValueError(f"{name}: expected shape (N, 7), got {pose.shape}")
-        if not np.all(np.isfinite(pose)):
-            bad = np.flatnonzero(~np.all(np.isfinite(pose), axis=1))
-            raise ValueError(f"{name}: non-finite values in episodes {bad[:10].tolist()}")
-        quat = pose[:, 3:7] * np.where(pose[:, 6:7] < 0.0, -1.0, 1.0)
-        parts += [pose[:, :3], quat]
-    if parts[0].shape[0] != parts[2].shape[0]:
-        raise ValueError(f"palm_pose and obj_pose: different episode counts {parts[0].shape[0]} and {parts[2].shape[0]}")
-    return np.concatenate(parts, axis=1)
 
 
 @dataclass

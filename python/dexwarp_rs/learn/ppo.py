@@ -44,7 +44,7 @@ from dataclasses import dataclass, fields
 import torch
 import torch.distributed as dist
 
-from .config import PPOConfig
+from ..core.config import PPOConfig
 from .policy import ActionSample, WarpPolicy
 
 __all__ = ["RolloutBatch", "PPO", "adapt_lr", "gaussian_kl", "standardise_advantages", "world"]

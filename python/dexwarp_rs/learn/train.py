@@ -6,7 +6,7 @@ One iteration, for the episodes of this rank (every training object × `envs_per
                                              keeps each world after warm-up (train.warmup_cache)
     obs = poses + frozen embedding           the embedding of the object's cloud at the episode's scale
     ã ~ π(· | obs), a = tanh(ã)              one decision per episode
-    plans = warp_plans(demo, a, settled object position, reset command)
+    plans = episodes.warp_plans(demo, a, settled object position, reset command)
     engine.rollout(batch + plans)            open-loop replay from the kept worlds → success, held
     r = reward(success, held)                success ∧ held by default (§3)
     PPO update                               gradients / KL / advantage statistics all-reduced across ranks
@@ -15,14 +15,11 @@ Episodes: env e of object j in iteration i replays trajectory pool_j[(w·E + e) 
 rotate_every (trajectory rotation, §5): the reset pose, scale and rotation of that trajectory.
 
 Outputs in `out_dir`: metrics.csv, tb/ (TensorBoard), success.png, config.toml, checkpoint.pt (latest,
-written atomically; weights, optimiser, learning rate, RNG states, iteration, config, demo and encoder
-identity, train / held-out split; the demo, encoder, hand and data files as `paths.portable` references,
-so a checkpoint holds no absolute path of this machine). `--resume checkpoint.pt` continues exactly where
-it stopped.
+written atomically; its contents: `checkpoint`). `--resume checkpoint.pt` continues exactly where it stopped.
 
-The two halves of an episode, `observe` (reset + warm-up → what the policy sees) and `replay` (warp the
-demo by an action → open-loop rollout), and the run set-up `setup_run` are shared by training, evaluation
-and the Gymnasium environments (`gym_env`).
+The two halves of an episode, `episodes.observe` (reset + warm-up → what the policy sees) and
+`episodes.replay` (warp the demo by an action → open-loop rollout), and the run set-up `setup_run` here are
+shared by training, evaluation and the Gymnasium environments (`gym_env`).
 
 Launch scaling with torchrun: `torchrun --nproc_per_node N -m dexwarp_rs.cli train ...`; the episodes of
 each iteration are split into N contiguous shards; only rank 0 writes files.
@@ -37,369 +34,45 @@ import logging
 import math
 import os
 import random
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
 import torch.distributed as dist
 
-from . import paths
-from .config import ACTION_DIM, ConfigError, RunConfig, load_config
-from .encoder import FrozenPointEncoder, load_encoder
-from .policy import WarpPolicy, pose_observation
+from .. import _native
+from ..core import engine as engine_mod
+from ..core import paths
+from ..core.config import ConfigError, RunConfig, load_config
+from ..core.engine import EngineFactory
+from ..data import demo as demo_mod
+from ..data.demo import Demo
+from ..data.episodes import TrainingData, episode_reward, episode_schedule, load_training_data, observe, replay
+from .checkpoint import (
+    CHECKPOINT_FILE,
+    CHECKPOINT_FORMAT,
+    atomic_torch_save,
+    demo_from_record,
+    demo_record,
+    export_model,
+    load_checkpoint,
+)
+from .encoder import EmbeddingCache, FrozenPointEncoder, load_encoder
+from .policy import WarpPolicy
 from .ppo import PPO, RolloutBatch, world
 
 __all__ = [
-    "CHECKPOINT_FORMAT",
-    "warp_plans",
-    "TrainingData",
-    "load_training_data",
-    "episode_schedule",
-    "episode_reward",
-    "engine_batch",
-    "Observed",
-    "observe",
-    "replay",
-    "EmbeddingCache",
+    "CSV_FIELDS",
     "RunSetup",
     "setup_run",
-    "recorded_file",
     "Trainer",
-    "load_checkpoint",
-    "export_model",
     "register",
 ]
 
 log = logging.getLogger(__name__)
-
-CHECKPOINT_FORMAT = "dexwarp-checkpoint/1"
-CHECKPOINT_FILE = "checkpoint.pt"
-MODEL_FORMAT = "dexwarp-model/1"
-MODEL_FILE = "model.pt"
-
-
-# ------------------------------------------------------------------------------------------------
-# The demonstration (files: dexwarp_rs.demo)
-# ------------------------------------------------------------------------------------------------
-def warp_plans(demo: Any, actions: np.ndarray, object_pos: np.ndarray, reset_command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(plans (N, L, 12), lengths (N,)): `dexwarp_rs.warp_plans` of the demo for N actions (method.md §2–3)."""
-    import dexwarp_rs
-
-    return dexwarp_rs.warp_plans(
-        demo.actions,
-        demo.object_pos,
-        demo.lift_onset,
-        demo.wrist_offset,
-        np.ascontiguousarray(actions, dtype=np.float64),
-        np.ascontiguousarray(object_pos, dtype=np.float64),
-        np.ascontiguousarray(reset_command, dtype=np.float64),
-    )
-
-
-DEMO_RECORD_FIELDS = ("identity", "path", "content")
-
-
-def demo_record(demo: Any, path: str | os.PathLike[str]) -> dict:
-    """What a checkpoint keeps of its demo: identity, file and the whole content (to rebuild it if moved).
-    The file is recorded as a `paths.portable` reference: checkpoints are shipped to other machines."""
-    return {"identity": demo.identity(), "path": paths.portable(path), "content": demo.to_json()}
-
-
-def demo_from_record(record: dict) -> Any:
-    """The checkpoint's demo: its file when that still holds the same demo, else the stored copy.
-    `path` is a `paths.portable` reference, or an absolute path in checkpoints written before references."""
-    from . import demo as demo_mod
-
-    if not isinstance(record, dict):
-        raise ValueError(f"checkpoint: demo record must be a dict, got {type(record).__name__}")
-    missing = [k for k in DEMO_RECORD_FIELDS if k not in record]
-    if missing:
-        raise ValueError(f"checkpoint: demo record lacks field(s) {missing}")
-    path = paths.resolve_ref(record["path"])  # None: a $DEXWARP_DATA reference on a machine without the data
-    if path is not None and path.is_file():
-        try:
-            d = demo_mod.load(path)
-        except (OSError, ValueError):
-            d = None
-        if d is not None and d.identity() == record["identity"]:
-            return d
-        log.warning("demo %s changed or is unreadable; using the copy stored in the checkpoint", path)
-    content = dict(record["content"])
-    content.pop("format", None)
-    d = demo_mod.Demo(**content)
-    if d.identity() != record["identity"]:
-        raise ValueError(f"checkpoint: the stored demo does not match its identity {record['identity'][:12]}")
-    return d
-
-
-# ------------------------------------------------------------------------------------------------
-# Objects and their trajectories
-# ------------------------------------------------------------------------------------------------
-@dataclass
-class TrainingData:
-    """The object set, each object's trajectories (reset command, scale, rotation) and the split."""
-
-    objects: Any  # objects.ObjectSet
-    reset_command: dict[str, np.ndarray]  # name → (B, 12): frame 0 of each trajectory
-    scale: dict[str, np.ndarray]  # name → (B,)
-    rotation: dict[str, np.ndarray]  # name → (B, 3, 3)
-    train: tuple[str, ...]
-    held_out: tuple[str, ...]
-    meshdata: str
-    trajectories: str
-
-    def trajectory_count(self, name: str) -> int:
-        return int(self.scale[name].shape[0])
-
-
-def default_sources() -> tuple[Path, Path]:
-    """(meshdata, episodes) of the built-in objects: assets/objects/{meshdata,episodes}."""
-    root = paths.assets_dir() / "objects"
-    return root / "meshdata", root / "episodes"
-
-
-def _episode_files(folder: Path) -> dict[str, Path]:
-    """name → file: GraspM3 trajectories `<name>.npy` and built-in episode files `<name>.npz` (shapes)."""
-    if not folder.is_dir():
-        raise FileNotFoundError(f"{folder}: trajectories folder does not exist")
-    files: dict[str, Path] = {}
-    for p in sorted(folder.iterdir()):
-        if p.is_file() and p.suffix in (".npy", ".npz"):
-            if p.stem in files:
-                raise ValueError(f"{folder}: both {files[p.stem].name} and {p.name} describe object {p.stem!r}")
-            files[p.stem] = p
-    return files
-
-
-def _read_episodes(path: Path, canonicalise: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(reset commands (B, 12), scales (B,), rotations (B, 3, 3)) of one object's trajectory / episode file."""
-    from . import data, shapes
-
-    if path.suffix == ".npy":
-        t = data.load_trajectories(path)
-        if canonicalise:
-            t = t.canonicalised()
-        return t.grasp_seqs[:, 0].copy(), t.obj_scale.copy(), t.obj_rotmat.copy()  # frame 0 = reset pose (task-spec §6)
-    e = shapes.load_episodes(path)
-    return e.reset_command.copy(), e.obj_scale.copy(), e.obj_rotmat.copy()
-
-
-def load_training_data(
-    meshdata: str,
-    trajectories: str,
-    names: tuple[str, ...] = (),
-    held_out: tuple[str, ...] = (),
-    held_out_count: int = 0,
-    canonicalise: bool = False,
-    split_seed: int = -1,
-) -> TrainingData:
-    """Objects with both meshdata and a trajectory (or episode) file; empty paths = the built-in objects.
-
-    `names` empty = every object with a trajectory file. `held_out` objects are loaded but not trained on;
-    without an explicit `held_out` or `names`, `held_out_count` objects are held out: the last names (sorted)
-    when `split_seed` is -1, else a seeded random draw by object (`held_out_split`).
-    """
-    from . import objects
-
-    builtin_mesh, builtin_traj = default_sources()
-    mesh_dir = Path(meshdata) if meshdata else builtin_mesh
-    traj_dir = Path(trajectories) if trajectories else builtin_traj
-    files = _episode_files(traj_dir)
-    if names:
-        missing = [n for n in names if n not in files]
-        if missing:
-            raise ValueError(f"objects: no trajectory file in {traj_dir} for {missing}")
-        chosen = list(names) + [n for n in held_out if n not in names]
-    else:
-        chosen = list(files)
-    if not chosen:
-        raise ValueError(f"{traj_dir}: no trajectory files (<object>.npy or <object>.npz)")
-    unknown = [n for n in held_out if n not in files]
-    if unknown:
-        raise ValueError(f"train.held_out: no trajectory file in {traj_dir} for {unknown}")
-    if held_out:
-        held = tuple(held_out)
-    elif held_out_count and not names:  # an explicit object list is used as given
-        if held_out_count >= len(chosen):
-            raise ValueError(f"train.held_out_count: {held_out_count} would leave no training object of {len(chosen)}")
-        held = held_out_split(chosen, held_out_count, split_seed)
-    else:
-        held = ()
-    object_set = objects.from_graspm3(mesh_dir, chosen) if meshdata else objects.builtin(chosen)
-    reset, scale, rot = {}, {}, {}
-    for name in chosen:
-        reset[name], scale[name], rot[name] = _read_episodes(files[name], canonicalise)
-    train = tuple(n for n in chosen if n not in held)
-    return TrainingData(object_set, reset, scale, rot, train, held, str(mesh_dir.resolve()), str(traj_dir.resolve()))
-
-
-def held_out_split(names: list[str] | tuple[str, ...], count: int, seed: int) -> tuple[str, ...]:
-    """`count` held-out objects of `names`: the last ones sorted (seed -1), else drawn by a seeded
-    permutation of the sorted names, so a split depends on the seed and the set of names only."""
-    ordered = sorted(names)
-    if seed < 0:
-        return tuple(ordered[len(ordered) - count :])
-    pick = np.random.default_rng(seed).permutation(len(ordered))[:count]
-    return tuple(ordered[i] for i in sorted(pick))
-
-
-def episode_schedule(train: tuple[str, ...], counts: dict[str, int], iteration: int, envs_per_object: int, rotate_every: int, pool: int) -> list[tuple[str, int]]:
-    """The global episode list of one iteration: (object, trajectory index), object-major.
-
-    Env e of an object with pool size P = min(pool or B, B) replays index (w·E + e) mod P in rotation
-    window w = iteration // rotate_every, so every rotation moves each env to trajectories it has not
-    replayed recently and the pool is covered over training (§5).
-    """
-    window = iteration // rotate_every
-    out = []
-    for name in train:
-        size = counts[name] if pool == 0 else min(pool, counts[name])
-        for e in range(envs_per_object):
-            out.append((name, (window * envs_per_object + e) % size))
-    return out
-
-
-def engine_batch(data: TrainingData, object_ids: dict[str, int], episodes: list[tuple[str, int]], mass: np.ndarray | float, friction: np.ndarray | float) -> dict[str, np.ndarray]:
-    """The engine batch (docs/architecture.md) of (object, trajectory index) episodes; no plans yet."""
-    n = len(episodes)
-    return {
-        "object_id": np.array([object_ids[name] for name, _ in episodes], dtype=np.int64),
-        "scale": np.array([data.scale[name][t] for name, t in episodes], dtype=np.float64),
-        "rotation": np.stack([data.rotation[name][t] for name, t in episodes]).astype(np.float64),
-        "reset_command": np.stack([data.reset_command[name][t] for name, t in episodes]).astype(np.float64),
-        "mass": np.broadcast_to(np.asarray(mass, dtype=np.float64), (n,)).copy(),
-        "friction": np.broadcast_to(np.asarray(friction, dtype=np.float64), (n,)).copy(),
-    }
-
-
-@dataclass
-class Observed:
-    """One `observe` of a list of episodes: what the policy sees of them (with the embeddings of an
-    `EmbeddingCache`) and what `replay` needs to warp and replay the demo for them."""
-
-    episodes: list[tuple[str, int]]
-    batch: dict[str, np.ndarray]  # the engine batch (engine_batch), no plans
-    pose: np.ndarray  # (N, 14) pose_observation of the warm-up palm and object poses
-    settled: np.ndarray  # (N, 3) settled object positions: where each warped track is anchored (§2)
-
-
-def observe(engine: Any, data: TrainingData, object_ids: dict[str, int], episodes: list[tuple[str, int]], mass: np.ndarray | float, friction: np.ndarray | float, num_threads: int | None = None) -> Observed:
-    """Reset + warm-up of `episodes` (engine.observe): the first half of an episode, shared by training,
-    evaluation and the Gymnasium environment so that all three see and replay exactly the same thing.
-
-    The engine keeps the world after each warm-up (its warm-up cache, `train.warmup_cache` entries), so
-    `replay` of these episodes continues from it instead of simulating the reset and warm-up again, with
-    bitwise the results of a rollout from scratch; an episode observed again (a later iteration of its
-    rotation window) is not warmed up again either."""
-    batch = engine_batch(data, object_ids, episodes, mass, friction)
-    obs = engine.observe(batch, num_threads=num_threads)
-    pose = pose_observation(obs["palm_pose0"], obs["obj_pose0"])
-    settled = np.asarray(obs["obj_pose0"], dtype=np.float64)[:, :3].copy()
-    return Observed(list(episodes), batch, pose, settled)
-
-
-def replay(engine: Any, demo: Any, observed: Observed, actions: np.ndarray, num_threads: int | None = None, early_stop: bool = False) -> dict[str, Any]:
-    """The second half: warp the demo by `actions` (N, 12) ∈ [−1, 1] at the observed settled positions and
-    replay the plans open loop (engine.rollout, from the worlds `observe` left in the engine's warm-up
-    cache); the engine's result (success, held, status, ...). `early_stop`: the engine's early stop
-    (`train.early_stop`)."""
-    actions = np.asarray(actions, dtype=np.float64)
-    if actions.shape != (len(observed.episodes), ACTION_DIM):
-        raise ValueError(f"actions: expected shape ({len(observed.episodes)}, {ACTION_DIM}), got {actions.shape}")
-    plans, lengths = warp_plans(demo, actions, observed.settled, observed.batch["reset_command"])
-    return engine.rollout(dict(observed.batch, plans=plans, lengths=lengths), early_stop=early_stop, num_threads=num_threads)
-
-
-class EmbeddingCache:
-    """The frozen embedding of each (object, trajectory) cloud at the trajectory's scale, computed once."""
-
-    def __init__(self, encoder: FrozenPointEncoder, data: TrainingData):
-        self.encoder = encoder
-        self.data = data
-        self._cache: dict[tuple[str, int], torch.Tensor] = {}
-
-    def __call__(self, episodes: list[tuple[str, int]]) -> torch.Tensor:
-        missing = [e for e in dict.fromkeys(episodes) if e not in self._cache]
-        if missing:
-            clouds = np.stack([self.data.objects.point_cloud(name, n=self.encoder.num_points, scale=float(self.data.scale[name][t])) for name, t in missing])
-            for key, row in zip(missing, self.encoder.embed(clouds)):
-                self._cache[key] = row
-        return torch.stack([self._cache[e] for e in episodes])
-
-
-def episode_reward(result: dict[str, np.ndarray], kind: str) -> np.ndarray:
-    """r ∈ {0, 1} per episode: "success", "held" or "success_and_held" (§3). Diverged episodes give 0."""
-    success = np.asarray(result["success"], dtype=bool)
-    held = np.asarray(result["held"], dtype=bool)
-    r = {"success": success, "held": held, "success_and_held": success & held}[kind]
-    ok = np.asarray(result.get("status", np.zeros(len(r), np.uint8))) == 0
-    return (r & ok).astype(np.float64)
-
-
-# ------------------------------------------------------------------------------------------------
-# Checkpoints
-# ------------------------------------------------------------------------------------------------
-def atomic_torch_save(obj: Any, path: Path) -> None:
-    """Write through a temporary file and `os.replace`, so a crash never leaves a truncated checkpoint."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
-def load_checkpoint(path: str | os.PathLike[str], allow_model: bool = False) -> dict:
-    """A training checkpoint; with `allow_model`, also an exported model (`export_model`: the same record
-    without optimiser and RNG states, enough to evaluate but not to resume)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # several torch/pickle error types for a foreign or corrupt file
-        raise ValueError(f"{path}: not a readable checkpoint: {e}") from None
-    fmt = ckpt.get("format") if isinstance(ckpt, dict) else None
-    if fmt == MODEL_FORMAT and not allow_model:
-        raise ValueError(f"{path}: an exported model (no optimiser or RNG state) cannot be resumed; resume from the run's {CHECKPOINT_FILE}")
-    if fmt not in (CHECKPOINT_FORMAT, MODEL_FORMAT):
-        raise ValueError(f"{path}: not a dexwarp checkpoint (expected format {CHECKPOINT_FORMAT!r})")
-    return ckpt
-
-
-def recorded_file(ref: str | os.PathLike[str] | None) -> Path | None:
-    """The file or folder a checkpoint records (`encoder.path`, `hand_path`, `data.*`, `demo.path`: a
-    `paths.portable` reference, or an absolute path in checkpoints written before references) on this
-    machine, when it exists there; else None."""
-    if not ref:
-        return None
-    path = paths.resolve_ref(ref)
-    return path if path is not None and path.exists() else None
-
-
-# What an exported model keeps of a checkpoint: everything evaluation reads, no optimiser or RNG state.
-MODEL_KEYS = ("iteration", "policy", "lr", "config", "demo", "encoder", "split", "data", "hand", "hand_path", "profile", "world_size", "versions")
-# The run's files shipped next to an exported model.
-RUN_FILES = ("config.toml", "metrics.csv", "success.png", "train.log")
-
-
-def export_model(checkpoint: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> Path:
-    """Write `out_dir/model.pt` (the checkpoint's weights and records without optimiser and RNG states: a
-    third of the size) and copy the run's config, metrics, curve and log beside it."""
-    ckpt = load_checkpoint(checkpoint)
-    model = {k: ckpt[k] for k in MODEL_KEYS if k in ckpt}
-    model["format"] = MODEL_FORMAT
-    model["exported_from"] = {"checkpoint": Path(checkpoint).name, "iteration": int(ckpt["iteration"])}
-    out = Path(out_dir)
-    path = out / MODEL_FILE
-    atomic_torch_save(model, path)
-    run_dir = Path(checkpoint).resolve().parent
-    for name in RUN_FILES:
-        if (run_dir / name).is_file():
-            shutil.copyfile(run_dir / name, out / name)
-    return path
 
 
 def _numpy_state_to_plain(state: dict) -> dict:
@@ -446,25 +119,23 @@ class RunSetup:
     """What a run simulates (`setup_run`): shared by `Trainer` and `gym_env`, so both simulate the same thing."""
 
     data: TrainingData
-    demo: Any
+    demo: Demo
     demo_path: str  # the demo file on this machine (recorded in checkpoints as a portable reference)
     encoder: FrozenPointEncoder
-    engine: Any
+    engine: _native.Engine
     object_ids: dict[str, int]  # object name → engine id, every object of `data` registered
     hand_path: Path
     hand_label: str
     profile: str
 
 
-def setup_run(cfg: RunConfig, resume: dict | None = None, engine_factory: Callable[..., Any] | None = None) -> RunSetup:
+def setup_run(cfg: RunConfig, resume: dict | None = None, engine_factory: EngineFactory | None = None) -> RunSetup:
     """Load the data, demo and encoder of a run config (from the checkpoint's records when resuming) and make
     its engine with every object registered.
 
     Hand: train.hand, else the hand the demo was verified with (method.md §1: the demo must lift its object
     in this engine), else paths.resolve_hand's default. Profile: train.profile or the demo's.
     """
-    from . import demo as demo_mod
-
     tc = cfg.train
     data = load_training_data(tc.meshdata, tc.trajectories, tc.objects, tc.held_out, tc.held_out_count, tc.canonicalise, tc.split_seed)
     if resume is not None and list(resume["split"]["train"]) != list(data.train):
@@ -490,8 +161,6 @@ def setup_run(cfg: RunConfig, resume: dict | None = None, engine_factory: Callab
         raise ValueError(f"encoder {enc_path} is not the one the checkpoint was trained with (identity {encoder.identity[:12]} vs {resume['encoder']['identity'][:12]})")
 
     if engine_factory is None:
-        from . import engine as engine_mod
-
         engine_factory = engine_mod.make_engine
     demo_hand = paths.locate_hand(getattr(demo, "hand", ""))  # verified with it (method.md §1)
     hand_path, _ = paths.resolve_hand(tc.hand or demo_hand)
@@ -513,7 +182,7 @@ class Trainer:
         resume: dict | None = None,
         progress: bool = True,
         lr_override: float | None = None,
-        engine_factory: Callable[..., Any] | None = None,
+        engine_factory: EngineFactory | None = None,
     ):
         self.cfg = cfg.validate()
         self.rank, self.world_size = world()
