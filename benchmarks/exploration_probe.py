@@ -32,22 +32,30 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    data = episodes.load_training_data(args.meshdata, args.trajectories, held_out_count=args.held_out_count,
-                                       split_seed=args.split_seed)
+    data = episodes.load_training_data(
+        args.meshdata, args.trajectories, held_out_count=args.held_out_count, split_seed=args.split_seed
+    )
     demo = demo_mod.Demo.load(args.demo)
     eng, hand = engine.make_engine(None, {"profile": demo.profile or "physical"})
     ids = dict(zip(data.objects.names, data.objects.register(eng)))
     rng = np.random.default_rng(args.seed)
     eps = [(n, int(rng.integers(data.trajectory_count(n)))) for n in data.train for _ in range(args.envs_per_object)]
-    observed = episodes.observe(eng, data, ids, eps, config.EASY_MASS_KG, config.EASY_FRICTION)
+    observed = episodes.observe(eng, data, ids, eps, *engine.easy_physics(eng))  # the easy track (TaskConfig)
     print(f"{hand}; {len(eps)} episodes on {len(data.train)} training objects")
     for sigma in args.sigmas:
         t0 = time.perf_counter()
-        noise = rng.normal(0.0, sigma, (len(eps), config.ACTION_DIM)) if sigma > 0 else np.zeros((len(eps), config.ACTION_DIM))
+        noise = (
+            rng.normal(0.0, sigma, (len(eps), config.ACTION_DIM))
+            if sigma > 0
+            else np.zeros((len(eps), config.ACTION_DIM))
+        )
         r = episodes.replay(eng, demo, observed, np.tanh(noise))
         s, h = r["success"].astype(bool), r["held"].astype(bool)
-        print(f"sigma {sigma:.2f}: success {s.mean():.3f}  held {h.mean():.3f}  success&held {(s & h).mean():.3f}"
-              f"  ({time.perf_counter() - t0:.0f} s)", flush=True)
+        print(
+            f"sigma {sigma:.2f}: success {s.mean():.3f}  held {h.mean():.3f}  success&held {(s & h).mean():.3f}"
+            f"  ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -34,8 +34,12 @@ def main() -> None:
     ap.add_argument("--hand", default=None)
     ap.add_argument("--objects", default=None, help="comma-separated object names (default: all)")
     ap.add_argument("--json", dest="json_path", default=None, help="write every row's figures to this JSON file")
-    ap.add_argument("--half", default="all", choices=("A", "B", "all"),
-                    help="the fixed seeded half of the objects (grasp_stats.object_half): settings are chosen on A")
+    ap.add_argument(
+        "--half",
+        default="all",
+        choices=("A", "B", "all"),
+        help="the fixed seeded half of the objects (grasp_stats.object_half): settings are chosen on A",
+    )
     args = ap.parse_args()
     g3 = paths.graspm3_dir()
     if g3 is None:
@@ -64,22 +68,42 @@ def main() -> None:
         conf = replay.confusion(ok, [lab[i].label for i in sel])
         # An episode that diverged before its first control step has no trace: traces are indexed by trace_index.
         ti = res["trace_index"]
-        hold = replay.hold_medians(replay.hold_metrics(eng.describe_hand()["joints"], batch["plans"][ti],
-                                                       batch["lengths"][ti], res["trace_joint_pos"],
-                                                       res["trace_contact"]), ok[ti])
+        hold = replay.hold_medians(
+            replay.hold_metrics(
+                eng.describe_hand()["joints"],
+                batch["plans"][ti],
+                batch["lengths"][ti],
+                res["trace_joint_pos"],
+                res["trace_contact"],
+            ),
+            ok[ti],
+        )
         lm = grasp_stats.label_metrics(ok, isaac)
         fail_recall, balanced = lm["failure_recall"], lm["balanced_accuracy"]
         auc = grasp_stats.auc(res["final_lift"], isaac)
-        print(f"{json.dumps(override)}: n={conf['labelled']} agreement={conf['agreement']:.3f} "
-              f"balanced={balanced:.3f} failures_reproduced={fail_recall:.3f} auc_final_lift={auc:.3f} "
-              f"isaac_successes_reproduced={conf['isaac_successes_reproduced']:.3f} "
-              f"success={conf['dexwarp_success_rate_on_labelled']:.3f} "
-              f"finger_gap_rad={hold['finger_gap_rad']:.4f} hold_force_N={hold['hold_force_N']:.0f} "
-              f"hold_depth_mm={1e3 * hold['hold_depth_m']:.1f} "
-              f"diverged={int(np.sum(res['status'] != 0))} ({time.perf_counter() - t0:.0f} s)", flush=True)
-        rows.append({"override": override, "half": args.half, "stride": args.stride, **conf,
-                     "failure_recall": fail_recall, "balanced_accuracy": balanced, "auc_final_lift": auc, **hold,
-                     "diverged": int(np.sum(res["status"] != 0))})
+        print(
+            f"{json.dumps(override)}: n={conf['labelled']} agreement={conf['agreement']:.3f} "
+            f"balanced={balanced:.3f} failures_reproduced={fail_recall:.3f} auc_final_lift={auc:.3f} "
+            f"isaac_successes_reproduced={conf['isaac_successes_reproduced']:.3f} "
+            f"success={conf['dexwarp_success_rate_on_labelled']:.3f} "
+            f"finger_gap_rad={hold['finger_gap_rad']:.4f} hold_force_N={hold['hold_force_N']:.0f} "
+            f"hold_depth_mm={1e3 * hold['hold_depth_m']:.1f} "
+            f"diverged={int(np.sum(res['status'] != 0))} ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
+        rows.append(
+            {
+                "override": override,
+                "half": args.half,
+                "stride": args.stride,
+                **conf,
+                "failure_recall": fail_recall,
+                "balanced_accuracy": balanced,
+                "auc_final_lift": auc,
+                **hold,
+                "diverged": int(np.sum(res["status"] != 0)),
+            }
+        )
         if args.json_path:
             with open(args.json_path, "w") as f:
                 json.dump(rows, f, indent=1)

@@ -60,12 +60,16 @@ def main(argv: list[str] | None = None) -> None:
             best = np.inf
             for _ in range(args.repeats):
                 start = time.perf_counter()
-                plans, lengths = dw.warp_plans(demo, o0, LIFT_ONSET, WRIST_OFFSET, actions, objects, resets, num_threads=threads)
+                plans, lengths = dw.warp_plans(
+                    demo, o0, LIFT_ONSET, WRIST_OFFSET, actions, objects, resets, num_threads=threads
+                )
                 best = min(best, time.perf_counter() - start)
             rates[(n, threads)] = n / best
             label = "1 thread " if threads == 1 else f"{cores} cores"
-            print(f"N={n:>7}  {label}: {n / best:>12,.0f} plans/s  ({best * 1e3:8.1f} ms; L_max={plans.shape[1]}, "
-                  f"mean L={lengths.mean():.1f})")
+            print(
+                f"N={n:>7}  {label}: {n / best:>12,.0f} plans/s  ({best * 1e3:8.1f} ms; L_max={plans.shape[1]}, "
+                f"mean L={lengths.mean():.1f})"
+            )
         del plans
     n = args.sizes[-1]
     print(f"speed-up all cores / 1 thread at N={n}: {rates[(n, None)] / rates[(n, 1)]:.2f}x")

@@ -38,19 +38,31 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=8, help="dexwarp episodes per measurement (default 8)")
-    parser.add_argument("--mujoco-episodes", type=int, default=None,
-                        help="MuJoCo episodes (default: the same as --episodes; they are slower to build)")
+    parser.add_argument(
+        "--mujoco-episodes",
+        type=int,
+        default=None,
+        help="MuJoCo episodes (default: the same as --episodes; they are slower to build)",
+    )
     parser.add_argument("--threads", help="comma-separated thread counts for the scaling run (default 1..all cores)")
     parser.add_argument("--hand")
     parser.add_argument("--meshdata")
     parser.add_argument("--trajectories")
     parser.add_argument("--objects", help="comma-separated object names")
     parser.add_argument("--profile", choices=("physical", "challenge"), default="physical")
-    parser.add_argument("--noslip-iterations", type=int, default=mjmodel.NOSLIP_ITERATIONS, metavar="N",
-                        help="the MuJoCo model's noslip sweeps (default: the cross-check's); MuJoCo is also timed "
-                             "with 0, its soft friction")
-    parser.add_argument("--config", default="{}", help="JSON task-config overrides for both engines, e.g. "
-                        "'{\"solver\": {\"substeps\": 4, \"pgs_iterations\": 16}}'")
+    parser.add_argument(
+        "--noslip-iterations",
+        type=int,
+        default=mjmodel.NOSLIP_ITERATIONS,
+        metavar="N",
+        help="the MuJoCo model's noslip sweeps (default: the cross-check's); MuJoCo is also timed "
+        "with 0, its soft friction",
+    )
+    parser.add_argument(
+        "--config",
+        default="{}",
+        help='JSON task-config overrides for both engines, e.g. \'{"solver": {"substeps": 4, "pgs_iterations": 16}}\'',
+    )
     args = parser.parse_args(argv)
 
     cores = os.cpu_count() or 1
@@ -59,22 +71,32 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--episodes and --threads must be positive")
     n_mj = args.mujoco_episodes or args.episodes
     names = [n.strip() for n in args.objects.split(",")] if args.objects else None
-    scenario = crosscheck.make_scenario(hand=args.hand, meshdata=args.meshdata, trajectories=args.trajectories,
-                                        object_names=names, max_episodes=max(args.episodes, n_mj),
-                                        profile=args.profile, config=json.loads(args.config),
-                                        noslip_iterations=args.noslip_iterations)
+    scenario = crosscheck.make_scenario(
+        hand=args.hand,
+        meshdata=args.meshdata,
+        trajectories=args.trajectories,
+        object_names=names,
+        max_episodes=max(args.episodes, n_mj),
+        profile=args.profile,
+        config=json.loads(args.config),
+        noslip_iterations=args.noslip_iterations,
+    )
     episodes = scenario.episodes[: args.episodes]
     batch = scenario.batch(episodes)
-    print(f"scenes: {scenario.source}; {len(episodes)} dexwarp / {min(n_mj, len(scenario.episodes))} MuJoCo "
-          f"episodes; hand: {scenario.hand_label}; profile: {args.profile}; overrides {args.config}; {cores} cores")
+    print(
+        f"scenes: {scenario.source}; {len(episodes)} dexwarp / {min(n_mj, len(scenario.episodes))} MuJoCo "
+        f"episodes; hand: {scenario.hand_label}; profile: {args.profile}; overrides {args.config}; {cores} cores"
+    )
 
     # dexwarp, one thread, fixed length
     scenario.engine.rollout(scenario.batch(episodes[:1]), num_threads=1)  # warm caches
     res, t_dw = _timed(lambda: scenario.engine.rollout(batch, early_stop=False, num_threads=1))
     steps_dw = int(np.sum(res["steps"]))
     sps_dw = steps_dw / t_dw
-    print(f"dexwarp (1 thread): {steps_dw} physics steps in {t_dw:.2f} s: {sps_dw:,.0f} steps/s per core, "
-          f"{len(episodes) / t_dw:.2f} episodes/s")
+    print(
+        f"dexwarp (1 thread): {steps_dw} physics steps in {t_dw:.2f} s: {sps_dw:,.0f} steps/s per core, "
+        f"{len(episodes) / t_dw:.2f} episodes/s"
+    )
 
     # MuJoCo, one thread, fixed length: the cross-check's model, and with MuJoCo's soft friction (no noslip
     # pass, its cheapest stable configuration: the ratio on the last line is against the faster of the two)
@@ -84,33 +106,38 @@ def main(argv: list[str] | None = None) -> int:
         t_build = t_sim = 0.0
         steps_mj = substeps_mj = 0
         for e in mj_eps:
-            scene, tb = _timed(lambda: scenario.mujoco_scene(e, noslip_iterations=noslip))
-            r, ts = _timed(lambda: mjepisode.run_scene(scene, scenario.objects, e))
+            scene, tb = _timed(lambda e=e, noslip=noslip: scenario.mujoco_scene(e, noslip_iterations=noslip))
+            r, ts = _timed(lambda e=e, scene=scene: mjepisode.run_scene(scene, scenario.objects, e))
             t_build += tb
             t_sim += ts
             steps_mj += int(r["steps"])
             substeps_mj += int(r["mj_steps"])
         sps_mj[noslip] = steps_mj / t_sim
-        print(f"MuJoCo, noslip iterations {noslip} (1 thread): {steps_mj} physics steps ({substeps_mj} mj_step of "
-              f"{scenario.task_config['timing']['physics_dt'] / mjmodel.MJ_SUBSTEPS * 1e3:.3f} ms) in {t_sim:.2f} s: "
-              f"{sps_mj[noslip]:,.0f} steps/s per core ({substeps_mj / t_sim:,.0f} mj_step/s, "
-              f"{t_sim / substeps_mj * 1e6:.1f} µs each), {len(mj_eps) / t_sim:.2f} episodes/s; "
-              f"+ model compilation {t_build / len(mj_eps) * 1e3:.0f} ms per episode "
-              f"({len(mj_eps) / (t_sim + t_build):.2f} episodes/s with it)")
+        print(
+            f"MuJoCo, noslip iterations {noslip} (1 thread): {steps_mj} physics steps ({substeps_mj} mj_step of "
+            f"{scenario.task_config['timing']['physics_dt'] / mjmodel.MJ_SUBSTEPS * 1e3:.3f} ms) in {t_sim:.2f} s: "
+            f"{sps_mj[noslip]:,.0f} steps/s per core ({substeps_mj / t_sim:,.0f} mj_step/s, "
+            f"{t_sim / substeps_mj * 1e6:.1f} µs each), {len(mj_eps) / t_sim:.2f} episodes/s; "
+            f"+ model compilation {t_build / len(mj_eps) * 1e3:.0f} ms per episode "
+            f"({len(mj_eps) / (t_sim + t_build):.2f} episodes/s with it)"
+        )
 
     # dexwarp scaling
     base = None
     for k in threads:
-        _, t = _timed(lambda: scenario.engine.rollout(batch, early_stop=False, num_threads=k))
+        _, t = _timed(lambda k=k: scenario.engine.rollout(batch, early_stop=False, num_threads=k))
         eps = len(episodes) / t
         base = base or eps
-        print(f"dexwarp {k} thread(s): {eps:.2f} episodes/s ({eps / base:.2f}× of 1 thread, "
-              f"{steps_dw / t:,.0f} steps/s)")
+        print(
+            f"dexwarp {k} thread(s): {eps:.2f} episodes/s ({eps / base:.2f}× of 1 thread, {steps_dw / t:,.0f} steps/s)"
+        )
 
     # dexwarp end to end, early termination, all cores
     res_es, t_es = _timed(lambda: scenario.engine.rollout(batch, early_stop=True, num_threads=max(threads)))
-    print(f"dexwarp end-to-end with early stop ({max(threads)} threads): {len(episodes) / t_es:.2f} episodes/s "
-          f"({int(np.sum(res_es['steps']))} of {steps_dw} physics steps simulated)")
+    print(
+        f"dexwarp end-to-end with early stop ({max(threads)} threads): {len(episodes) / t_es:.2f} episodes/s "
+        f"({int(np.sum(res_es['steps']))} of {steps_dw} physics steps simulated)"
+    )
 
     for noslip, sps in sps_mj.items():
         print(f"ratio dexwarp/mujoco (noslip iterations {noslip}) per core: {sps_dw / sps:.2f}")

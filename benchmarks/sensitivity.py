@@ -20,18 +20,23 @@ import sys
 import numpy as np
 
 # numerics only: the same simulated times (the halved physics step keeps the 1 s warm-up and the 20 Hz control)
-DEFAULT_OVERRIDES = ('[{"solver": {"pgs_iterations": 48}}, {"solver": {"substeps": 3}}, '
-                     '{"timing": {"physics_dt": 0.004166666666666667, "steps_per_control": 12, '
-                     '"steps_before_object": 4, "warmup_steps": 240}}]')
+DEFAULT_OVERRIDES = (
+    '[{"solver": {"pgs_iterations": 48}}, {"solver": {"substeps": 3}}, '
+    '{"timing": {"physics_dt": 0.004166666666666667, "steps_per_control": 12, '
+    '"steps_before_object": 4, "warmup_steps": 240}}]'
+)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=120, help="the first N cross-check episodes (default 120)")
     ap.add_argument("--profile", choices=("physical", "challenge"), default="physical")
-    ap.add_argument("--overrides", default=DEFAULT_OVERRIDES,
-                    help="JSON list of dexwarp task-config overrides (default: 2 × 48 sweeps, 3 × 32, the physics "
-                         "step halved to 1/240 s)")
+    ap.add_argument(
+        "--overrides",
+        default=DEFAULT_OVERRIDES,
+        help="JSON list of dexwarp task-config overrides (default: 2 × 48 sweeps, 3 × 32, the physics "
+        "step halved to 1/240 s)",
+    )
     args = ap.parse_args(argv)
     from tqdm import tqdm
 
@@ -59,16 +64,21 @@ def main(argv: list[str] | None = None) -> int:
     base_mj = mujoco("the cross-check's model")
 
     def line(name: str, ok: np.ndarray) -> None:
-        print(f"{name}: success {ok.mean():.3f}, agreement with dexwarp's default {np.mean(ok == base_dw):.3f}, "
-              f"with MuJoCo's default {np.mean(ok == base_mj):.3f}", flush=True)
+        print(
+            f"{name}: success {ok.mean():.3f}, agreement with dexwarp's default {np.mean(ok == base_dw):.3f}, "
+            f"with MuJoCo's default {np.mean(ok == base_mj):.3f}",
+            flush=True,
+        )
 
     line("dexwarp, defaults", base_dw)
     for override in overrides:
         line(f"dexwarp {json.dumps(override)}", dexwarp(override))
     line("MuJoCo, the cross-check's model", base_mj)
     line("MuJoCo, time step halved (1/1440 s)", mujoco("1/1440 s", timestep_divisor=2))
-    line(f"MuJoCo, noslip iterations {3 * mjmodel.NOSLIP_ITERATIONS}",
-         mujoco("3x noslip", noslip=3 * mjmodel.NOSLIP_ITERATIONS))
+    line(
+        f"MuJoCo, noslip iterations {3 * mjmodel.NOSLIP_ITERATIONS}",
+        mujoco("3x noslip", noslip=3 * mjmodel.NOSLIP_ITERATIONS),
+    )
     return 0
 
 

@@ -28,8 +28,13 @@ def main() -> None:
     ap.add_argument("--profile", default="challenge", choices=("physical", "challenge"))
     ap.add_argument("--per", type=int, default=60, help="Isaac successes and Isaac failures drawn (each)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--noslip-iterations", type=int, default=mjmodel.NOSLIP_ITERATIONS, metavar="N",
-                    help="the MuJoCo model's noslip sweeps (0: MuJoCo's soft friction; `dexwarp crosscheck --help`)")
+    ap.add_argument(
+        "--noslip-iterations",
+        type=int,
+        default=mjmodel.NOSLIP_ITERATIONS,
+        metavar="N",
+        help="the MuJoCo model's noslip sweeps (0: MuJoCo's soft friction; `dexwarp crosscheck --help`)",
+    )
     args = ap.parse_args()
     g3 = paths.graspm3_dir()
     if g3 is None:
@@ -43,34 +48,53 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     succ = [i for i, x in enumerate(lab) if x == "success"]
     fail = [i for i, x in enumerate(lab) if x == "failure"]
-    pick = sorted(rng.choice(succ, args.per, replace=False).tolist() + rng.choice(fail, args.per, replace=False).tolist())
+    pick = sorted(
+        rng.choice(succ, args.per, replace=False).tolist() + rng.choice(fail, args.per, replace=False).tolist()
+    )
     eps = [sc.episodes[i] for i in pick]
     isaac = np.array([lab[i] == "success" for i in pick])
     mj = [sc.run_mujoco(e, record=True) for e in eps]
     ms = np.array([m["success"] for m in mj], dtype=bool)
-    print(f"{len(eps)} labelled replays ({args.per} Isaac successes, {args.per} failures), profile {args.profile}, "
-          f"MuJoCo noslip iterations {sc.noslip_iterations}")
+    print(
+        f"{len(eps)} labelled replays ({args.per} Isaac successes, {args.per} failures), profile {args.profile}, "
+        f"MuJoCo noslip iterations {sc.noslip_iterations}"
+    )
     plans = np.stack([e.plan for e in eps])
     lengths = np.array([len(e.plan) for e in eps])
 
-    def line(name: str, ok: np.ndarray, joints: list, joint_trace: np.ndarray, contact_trace: np.ndarray,
-             extra: str = "") -> None:
+    def line(
+        name: str, ok: np.ndarray, joints: list, joint_trace: np.ndarray, contact_trace: np.ndarray, extra: str = ""
+    ) -> None:
         hold = replay.hold_medians(replay.hold_metrics(joints, plans, lengths, joint_trace, contact_trace), ok)
-        print(f"{name}: Isaac successes reproduced {ok[isaac].mean():.3f}, Isaac failures lifted {ok[~isaac].mean():.3f}, "
-              f"agreement with Isaac {np.mean(ok == isaac):.3f}{extra}; while lifting: finger gap "
-              f"{hold['finger_gap_rad']:.4f} rad, hand-object force {hold['hold_force_N']:.0f} N, penetration "
-              f"{1e3 * hold['hold_depth_m']:.1f} mm", flush=True)
+        print(
+            f"{name}: Isaac successes reproduced {ok[isaac].mean():.3f}, Isaac failures lifted {ok[~isaac].mean():.3f}, "
+            f"agreement with Isaac {np.mean(ok == isaac):.3f}{extra}; while lifting: finger gap "
+            f"{hold['finger_gap_rad']:.4f} rad, hand-object force {hold['hold_force_N']:.0f} N, penetration "
+            f"{1e3 * hold['hold_depth_m']:.1f} mm",
+            flush=True,
+        )
 
     joints, rows = sc.hand_desc["joints"], plans.shape[1] + 1
-    line("MuJoCo", ms, joints, crosscheck.stacked_trace(mj, "trace_joint_pos", rows, len(joints)),
-         crosscheck.stacked_trace(mj, "trace_contact", rows, 2),
-         f", diverged {sum(m['status'] != 0 for m in mj)}")
+    line(
+        "MuJoCo",
+        ms,
+        joints,
+        crosscheck.stacked_trace(mj, "trace_joint_pos", rows, len(joints)),
+        crosscheck.stacked_trace(mj, "trace_contact", rows, 2),
+        f", diverged {sum(m['status'] != 0 for m in mj)}",
+    )
     for override in json.loads(args.configs):
         eng, ids = sc.engine_variant(override)
         res = eng.rollout(crosscheck.episode_batch(eps, ids), record=np.ones(len(eps), dtype=bool))
         ok = res["success"].astype(bool)
-        line(f"dexwarp {json.dumps(override)}", ok, eng.describe_hand()["joints"], res["trace_joint_pos"],
-             res["trace_contact"], f", agreement with MuJoCo {np.mean(ok == ms):.3f}, diverged {int(np.sum(res['status'] != 0))}")
+        line(
+            f"dexwarp {json.dumps(override)}",
+            ok,
+            eng.describe_hand()["joints"],
+            res["trace_joint_pos"],
+            res["trace_contact"],
+            f", agreement with MuJoCo {np.mean(ok == ms):.3f}, diverged {int(np.sum(res['status'] != 0))}",
+        )
 
 
 if __name__ == "__main__":

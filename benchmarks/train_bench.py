@@ -11,7 +11,11 @@ simulation alone, the ratio to the baseline, and whether the run's outcomes are 
   (observe, then rollout from scratch), as before the warm-up cache;
 - `reuse`: the warm-up cache (`train.warmup_cache`, default 512): rollouts continue from the worlds observe
   left, and iterations of a rotation window (`train.rotate_every`) observe their episodes from the cache;
-- `reuse+early_stop`: also `train.early_stop` (outcome-preserving on the built-in assets, not provably).
+- `reuse+early_stop`: also `train.early_stop` (outcome-preserving on the built-in assets, not provably);
+- `baseline+1thread`, `reuse+1thread`: the learner on one torch thread (`train.torch_threads = 1`, the default
+  since it was measured here; the others run on torch's default, one per core, as `dexwarp train` did before).
+  The PPO update's summation order depends on the thread count, so weights are compared between runs of equal
+  thread count only.
 
 Keep it short on shared machines:
 
@@ -31,7 +35,13 @@ import time
 from pathlib import Path
 
 TIMING_KEYS = ("sim_seconds", "learn_seconds", "episodes_per_second")
-VARIANTS = {"baseline": dict(warmup_cache=0, early_stop=False), "reuse": dict(early_stop=False), "reuse+early_stop": dict(early_stop=True)}
+VARIANTS = {
+    "baseline": dict(warmup_cache=0, early_stop=False, torch_threads=0),
+    "reuse": dict(early_stop=False, torch_threads=0),
+    "reuse+early_stop": dict(early_stop=True, torch_threads=0),
+    "baseline+1thread": dict(warmup_cache=0, early_stop=False, torch_threads=1),
+    "reuse+1thread": dict(early_stop=False, torch_threads=1),
+}
 
 
 def run_variant(cfg, overrides: dict) -> tuple[list[dict], float, float, dict]:
@@ -60,8 +70,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trajectories", default="")
     p.add_argument("--epochs", type=int, help="PPO epochs (default: the config's)")
     p.add_argument("--minibatches", type=int, help="PPO minibatches (default: the config's)")
-    p.add_argument("--torch-threads", type=int, help="torch.set_num_threads (default: torch's)")
-    p.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS), help="the first is the reference of the ratios")
+    p.add_argument(
+        "--variants",
+        nargs="+",
+        choices=list(VARIANTS),
+        default=["baseline", "reuse", "reuse+1thread"],
+        help="the first is the reference of the ratios",
+    )
     p.add_argument("--config", help="a run config TOML to start from")
     p.add_argument("--json", help="write the result here")
     args = p.parse_args(argv)
@@ -70,9 +85,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from dexwarp_rs.core.config import load_config
     from dexwarp_rs.data.episodes import default_sources, episode_files
+    from dexwarp_rs.learn.train import TORCH_DEFAULT_THREADS
 
-    if args.torch_threads:
-        torch.set_num_threads(args.torch_threads)
     cfg = load_config(args.config)
     traj = args.trajectories or str(default_sources()[1])
     names = tuple(list(episode_files(Path(traj)))[: args.objects])
@@ -87,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg.ppo.minibatches = args.minibatches
 
     variants: dict[str, dict] = {}
-    reference = None
+    reference: tuple[str, dict] | None = None
+    same_threads: dict[int, tuple[str, list, dict]] = {}
     for name in args.variants:
         history, setup, wall, weights = run_variant(cfg, VARIANTS[name])
         sim = sum(m["sim_seconds"] for m in history)
@@ -95,7 +110,10 @@ def main(argv: list[str] | None = None) -> int:
         episodes = sum(m["episodes"] for m in history)
         outcome = [{k: v for k, v in m.items() if k not in TIMING_KEYS} for m in history]
         r = {
-            "train": {k: getattr(cfg.train, k) if k not in VARIANTS[name] else VARIANTS[name][k] for k in ("warmup_cache", "early_stop")},
+            "train": {
+                k: getattr(cfg.train, k) if k not in VARIANTS[name] else VARIANTS[name][k]
+                for k in ("warmup_cache", "early_stop", "torch_threads")
+            },
             "episodes": int(episodes),
             "setup_seconds": round(setup, 2),
             "wall_seconds": round(wall, 2),
@@ -104,17 +122,29 @@ def main(argv: list[str] | None = None) -> int:
             "sim_episodes_per_second": round(episodes / sim, 3),
             "learn_seconds": round(learn, 2),
             "sim_share": round(sim / (sim + learn), 3),
-            "per_iteration": [{k: round(m[k], 3) for k in ("sim_seconds", "learn_seconds", "episodes_per_second", "success_rate", "held_rate")} for m in history],
+            "per_iteration": [
+                {
+                    k: round(m[k], 3)
+                    for k in ("sim_seconds", "learn_seconds", "episodes_per_second", "success_rate", "held_rate")
+                }
+                for m in history
+            ],
         }
+        threads = VARIANTS[name]["torch_threads"]
         if reference is None:
-            reference = (name, outcome, weights, r)
+            reference = (name, r)
         else:
-            ref_name, ref_outcome, ref_weights, ref = reference
-            # NaN-safe, bitwise: repr of every metric, and the weights' bytes.
-            r["identical_metrics_to_" + ref_name] = repr(outcome) == repr(ref_outcome)
-            r["identical_weights_to_" + ref_name] = all(torch.equal(weights[k], ref_weights[k]) for k in ref_weights)
+            ref_name, ref = reference
             r["speedup_vs_" + ref_name] = round(r["episodes_per_second"] / ref["episodes_per_second"], 3)
             r["sim_speedup_vs_" + ref_name] = round(r["sim_episodes_per_second"] / ref["sim_episodes_per_second"], 3)
+        # Outcomes against the first variant of the same torch thread count (the update's summation order
+        # depends on it). NaN-safe, bitwise: repr of every metric, and the weights' bytes.
+        if threads in same_threads:
+            peer, peer_outcome, peer_weights = same_threads[threads]
+            r["identical_metrics_to_" + peer] = repr(outcome) == repr(peer_outcome)
+            r["identical_weights_to_" + peer] = all(torch.equal(weights[k], peer_weights[k]) for k in peer_weights)
+        else:
+            same_threads[threads] = (name, outcome, weights)
         variants[name] = r
     result = {
         "objects": len(names),
@@ -123,20 +153,27 @@ def main(argv: list[str] | None = None) -> int:
         "rotate_every": cfg.train.rotate_every,
         "variants": variants,
         "cpu_count": os.cpu_count(),
-        "torch_threads": torch.get_num_threads(),
+        "torch_default_threads": TORCH_DEFAULT_THREADS,
     }
     text = json.dumps(result, indent=2)
-    print(text)
-    print()
-    ref_name = args.variants[0]
-    print(f"{'variant':<18} {'episodes/s':>10} {'sim episodes/s':>15} {'sim share':>9}  vs {ref_name} (all / sim)  identical")
-    for name, r in variants.items():
-        ratio = f"{r.get('speedup_vs_' + ref_name, 1.0):.2f}× / {r.get('sim_speedup_vs_' + ref_name, 1.0):.2f}×"
-        same = "" if name == ref_name else str(r["identical_metrics_to_" + ref_name] and r["identical_weights_to_" + ref_name])
-        print(f"{name:<18} {r['episodes_per_second']:>10.3f} {r['sim_episodes_per_second']:>15.3f} {r['sim_share']:>9.3f}  {ratio:>22}  {same}")
     if args.json:
         with open(args.json, "w") as fh:
             fh.write(text + "\n")
+    print(text)
+    print()
+    ref_name = args.variants[0]
+    print(
+        f"{'variant':<18} {'episodes/s':>10} {'sim episodes/s':>15} {'sim share':>9}  vs {ref_name} (all / sim)"
+        "  outcomes identical to"
+    )
+    for name, r in variants.items():
+        ratio = f"{r.get('speedup_vs_' + ref_name, 1.0):.2f}× / {r.get('sim_speedup_vs_' + ref_name, 1.0):.2f}×"
+        peers = [k.removeprefix("identical_metrics_to_") for k in r if k.startswith("identical_metrics_to_")]
+        same = ", ".join(f"{p}: {r['identical_metrics_to_' + p] and r['identical_weights_to_' + p]}" for p in peers)
+        print(
+            f"{name:<18} {r['episodes_per_second']:>10.3f} {r['sim_episodes_per_second']:>15.3f} "
+            f"{r['sim_share']:>9.3f}  {ratio:>22}  {same}"
+        )
     return 0
 
 

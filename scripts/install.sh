@@ -10,5 +10,6 @@ if [ -z "${VIRTUAL_ENV:-}" ]; then
 fi
 python -m pip install --quiet --upgrade pip
 # Editable install through the maturin backend: builds the Rust extension in release (pyproject.toml).
-python -m pip install -e ".[dev]"
+# Everything (all extras and the dev tools), at the exact versions of constraints.txt.
+python -m pip install -e ".[dev]" -c constraints.txt
 python -c "import dexwarp_rs; print('dexwarp', dexwarp_rs.__version__, 'installed in', __import__('sys').prefix)"

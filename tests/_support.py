@@ -15,11 +15,36 @@ def write_test_demo(path: Path) -> Path:
 
     objs = objects.builtin(["bottle"])
     eps = shapes.load_builtin_episodes("bottle")
-    seq = scripted.candidate(eps.reset_command[0], objs.surface_points[0], float(eps.obj_scale[0]), eps.obj_rotmat[0], scripted.DEFAULT_GRID[0])
+    seq = scripted.candidate(
+        eps.reset_command[0],
+        objs.surface_points[0],
+        float(eps.obj_scale[0]),
+        eps.obj_rotmat[0],
+        scripted.DEFAULT_GRID[0],
+    )
     engine, label = engine_mod.make_engine(None, {"profile": "physical"})
     (oid,) = objs.register(engine)
-    obs = engine.observe({"object_id": np.array([oid]), "scale": eps.obj_scale[:1], "rotation": eps.obj_rotmat[:1], "reset_command": seq[None, 0], "mass": np.array([0.02]), "friction": np.array([20.0])})
-    d = demo_mod.Demo(actions=seq[1:], reset_command=seq[0], object_pos=obs["obj_pose0"][0, :3], lift_onset=scripted.LIFT_START, wrist_offset=scripted.WRIST_OFFSET.copy(), object="bottle", hand=label, profile="physical", source="test fixture")
+    obs = engine.observe(
+        {
+            "object_id": np.array([oid]),
+            "scale": eps.obj_scale[:1],
+            "rotation": eps.obj_rotmat[:1],
+            "reset_command": seq[None, 0],
+            "mass": np.array([0.02]),
+            "friction": np.array([20.0]),
+        }
+    )
+    d = demo_mod.Demo(
+        actions=seq[1:],
+        reset_command=seq[0],
+        object_pos=obs["obj_pose0"][0, :3],
+        lift_onset=scripted.LIFT_START,
+        wrist_offset=scripted.WRIST_OFFSET.copy(),
+        object="bottle",
+        hand=label,
+        profile="physical",
+        source="test fixture",
+    )
     return d.save(path)
 
 
@@ -45,8 +70,10 @@ def need_data(rel: str, what: str) -> Path:
     path = None if data is None else data / rel
     if path is None or not path.exists():
         where = f"{path} does not exist" if path is not None else "no reference-data folder"
-        skip_without_data(f"needs {what} ({where}): set DEXWARP_DATA to the reference-data folder "
-                          "(default ../shared/data beside the checkout)")
+        skip_without_data(
+            f"needs {what} ({where}): set DEXWARP_DATA to the reference-data folder "
+            "(default ../shared/data beside the checkout)"
+        )
     return path
 
 

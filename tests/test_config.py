@@ -1,10 +1,11 @@
 """Learning configs: defaults from the method, TOML round trip, unknown keys and bad values named."""
 
-from pathlib import Path
 import math
+from pathlib import Path
 
 import pytest
 
+import dexwarp_rs
 from dexwarp_rs.core.config import ConfigError, PPOConfig, RunConfig, load_config
 
 
@@ -20,8 +21,11 @@ def test_defaults_are_the_methods_constants():
     assert cfg.ppo.kl_target == 0.016 and cfg.ppo.lr_factor == 1.5
     assert (cfg.ppo.lr_min, cfg.ppo.lr_max, cfg.ppo.lr_init) == (1e-5, 1e-2, 3e-4)
     assert cfg.train.reward == "success_and_held"
-    # method.md §6
-    assert cfg.evaluate.easy_mass == 0.02 and cfg.evaluate.easy_friction == 20.0
+    # method.md §6: the easy track is the engine's object defaults (one source: TaskConfig), unless overridden
+    assert cfg.evaluate.easy_mass is None and cfg.evaluate.easy_friction is None
+    assert cfg.train.mass is None and cfg.train.friction is None
+    obj = dexwarp_rs.default_task_config()["object"]
+    assert obj["default_mass"] == 0.02 and obj["default_friction"] == 20.0
     assert cfg.evaluate.hard_mass_range == (0.02, 0.2) and cfg.evaluate.hard_friction_range == (1.0, 20.0)
     assert math.isclose(cfg.policy.hidden_gain, math.sqrt(2))
 
@@ -36,11 +40,18 @@ def test_toml_round_trip(tmp_path):
     cfg.train.reward = "held"
     cfg.evaluate.hard_mass_range = (0.03, 0.1)
     cfg.pretrain.lr = 1.2345678901234567e-4
+    cfg.train.friction = 5.0  # an optional override set; train.mass stays unset (no key in the file)
+    cfg.train.meshes = ("meshes/a.obj", "b.stl")
+    cfg.evaluate.mesh_scale = 0.001
+    cfg.evaluate.mesh_up = "+z"
     path = tmp_path / "run.toml"
     path.write_text(cfg.to_toml())
+    assert "\nmass = " not in cfg.to_toml() and "\nfriction = 5.0\n" in cfg.to_toml()
     back = load_config(path)
     assert back == cfg
     assert back.to_toml() == cfg.to_toml()
+    assert back.train.mass is None and back.train.friction == 5.0 and isinstance(back.train.friction, float)
+    assert RunConfig.from_dict(cfg.to_dict()) == cfg  # what a checkpoint stores: None as None
 
 
 def test_partial_file_keeps_defaults_and_int_is_accepted_as_float(tmp_path):
@@ -70,6 +81,11 @@ def test_partial_file_keeps_defaults_and_int_is_accepted_as_float(tmp_path):
         ("[policy]\nactivation = 'gelu'\n", "policy.activation"),
         ("[evaluate]\nhard_mass_range = [0.2, 0.02]\n", "evaluate.hard_mass_range"),
         ("[evaluate]\nhard_mass_range = [0.2]\n", "evaluate.hard_mass_range must have 2 elements"),
+        ("[evaluate]\neasy_mass = 0\n", "evaluate.easy_mass must be a positive finite number"),
+        ("[train]\nmass = 'heavy'\n", "train.mass must be a number"),
+        ("[train]\nmeshes = 'a.obj'\n", "train.meshes must be an array"),
+        ("[train]\nmesh_scale = -1\n", "train.mesh_scale"),
+        ("[evaluate]\nmesh_up = 'sideways'\n", "evaluate.mesh_up"),
         ("ppo = 3\n", "[ppo] must be a table"),
         ("[ppo\n", "not valid TOML"),
     ],

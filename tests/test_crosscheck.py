@@ -1,10 +1,10 @@
 """The MuJoCo cross-check: its model pieces against independent computations, the MuJoCo scene's sanity
 (free-space wrist tracking, settle height against the rapier engine) and ``dexwarp crosscheck`` on a few
-episodes."""
+episodes. The task's rules the MuJoCo side takes from the engine are checked in tests/test_mujoco_rules.py."""
 
 from __future__ import annotations
 
-import copy
+import functools
 import json
 
 import numpy as np
@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from _support import need_data
+from dexwarp_rs import _native
 from dexwarp_rs.core import paths
 from dexwarp_rs.data import graspm3
 from dexwarp_rs.fidelity import crosscheck as xc
@@ -21,24 +22,17 @@ from dexwarp_rs.fidelity import mjmodel as mjm
 from dexwarp_rs.fidelity.mujoco_cache import MujocoCache
 
 # ------------------------------------------------------------------------------------------------------------
-# Test doubles: a task config in the engine's format and a two-joint "hand" (one slide, one hinge, then a
-# coupled hinge), small enough that its dynamics have closed forms.
+# Test doubles: a two-joint "hand" (one slide, one hinge, then a coupled hinge), small enough that its dynamics
+# have closed forms, in the scene of a built-in-hand engine's task config (physical profile: 1/120 s steps,
+# 1 m table 0.6 m high, hand friction 1, "max" friction combination). The toy's scenes only step physics;
+# whatever runs the task's rules (run_episode) uses the built-in hand itself.
 # ------------------------------------------------------------------------------------------------------------
 
-TASK_CONFIG = {
-    "profile": "physical",
-    "timing": {"physics_dt": 1 / 120, "steps_per_control": 6, "steps_before_object": 2, "warmup_steps": 120},
-    "scene": {"gravity": 9.81, "hand_root": [0, 0, 0.6], "wrist_z_offset": 0.0025, "table_size": [1, 1, 0.6],
-              "table_friction": 1.0, "ground_friction": 1.0},
-    "object": {"default_mass": 0.02, "default_friction": 20.0, "other_pieces_friction": 1.0, "density": 1000.0,
-               "spawn_clearance": 0.005, "hull_budget": 64},
-    "criteria": {"goal": [0, 0, 0.9], "goal_radius": 0.12, "goal_height_rule": True, "in_box_half_xy": 1.5,
-                 "in_box_z_max": 2.0, "held_min_lift": 0.2, "touch_distance": 0.002},
-    "hand": {"link_linear_damping": 50.0, "link_angular_damping": 1.0, "friction": 1.0, "wrist_target_limit": 10.0},
-    "contact": {"friction_combine": "max"},
-    "quirks": {"friction_first_piece_only": False, "keep_density_inertia": False, "drive_effort_limits": True,
-               "wrist_angle_limits": False},
-}
+
+@functools.cache
+def builtin_engine(overrides: str = "{}") -> _native.Engine:
+    """An engine of the built-in hand with the task-config ``overrides`` (JSON text), made once per overrides."""
+    return _native.Engine(str(paths.builtin_hand_urdf()), overrides)
 
 
 def cube(half: float, centre=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -52,28 +46,92 @@ def box_points(hx: float, hy: float, hz: float) -> np.ndarray:
 
 def toy_hand(slide_kp=4e4, slide_kd=80.0, slide_fmax=1000.0) -> dict:
     """root → slide x (command 0) → body A (10 g) → hinge y (command 8) → body B → coupled hinge (0.5×) → C."""
-    def link(name, mass, colliders=()):
-        return {"name": name, "mass": mass, "com": [0, 0, 0],
-                "inertia": [[1e-5, 0, 0], [0, 1e-5, 0], [0, 0, 1e-5]], "colliders": list(colliders)}
 
-    def joint(name, kind, parent, child, pos, axis, lo, hi, kp, kd, fmax, command):
-        return {"name": name, "kind": kind, "parent": parent, "child": child, "pos": pos, "quat_xyzw": [0, 0, 0, 1],
-                "axis": axis, "lower": lo, "upper": hi, "stiffness": kp, "damping": kd, "max_force": fmax,
-                "armature": 0.0, "command": command}
+    def link(name, mass, colliders=()):
+        return {
+            "name": name,
+            "mass": mass,
+            "com": [0, 0, 0],
+            "inertia": [[1e-5, 0, 0], [0, 1e-5, 0], [0, 0, 1e-5]],
+            "colliders": list(colliders),
+        }
+
+    def joint(name, kind, parent, child, pos, axis, lo, hi, limited, kp, kd, fmax, command):
+        return {
+            "name": name,
+            "kind": kind,
+            "parent": parent,
+            "child": child,
+            "pos": pos,
+            "quat_xyzw": [0, 0, 0, 1],
+            "axis": axis,
+            "lower": lo,
+            "upper": hi,
+            "limited": limited,
+            "stiffness": kp,
+            "damping": kd,
+            "max_force": fmax,
+            "armature": 0.0,
+            "command": command,
+        }
 
     box = {"pos": [0, 0, 0], "quat_xyzw": [0, 0, 0, 1], "type": "box", "half_extents": [0.01, 0.01, 0.01]}
     return {
-        "source": "toy", "root_pos": [0, 0, 0.6], "wrist_offset": [0, 0, 0.6025],
-        "link_linear_damping": 50.0, "link_angular_damping": 1.0,
+        "source": "toy",
+        "root_pos": [0, 0, 0.6],
+        "wrist_offset": [0, 0, 0.6025],
+        "link_linear_damping": 50.0,
+        "link_angular_damping": 1.0,
         "links": [link("root", 0.0), link("a", 0.01, [box]), link("b", 0.005), link("c", 0.005)],
         "joints": [
-            joint("slide", "prismatic", 0, 1, [0, 0, 0], [1, 0, 0], -5, 5, slide_kp, slide_kd, slide_fmax,
-                  {"action": 0}),
-            joint("hinge", "revolute", 1, 2, [0, 0, 0.05], [0, 1, 0], 0.0, 1.6, 1e4, 20.0, 500.0, {"action": 8}),
-            joint("dip", "revolute", 2, 3, [0, 0, 0.04], [0, 1, 0], 0.0, 1.0, 1e4, 20.0, 500.0,
-                  {"coupled": 1, "ratio": 0.5}),
+            joint(
+                "slide",
+                "prismatic",
+                0,
+                1,
+                [0, 0, 0],
+                [1, 0, 0],
+                -5,
+                5,
+                False,
+                slide_kp,
+                slide_kd,
+                slide_fmax,
+                {"action": 0},
+            ),
+            joint("hinge", "revolute", 1, 2, [0, 0, 0.05], [0, 1, 0], 0.0, 1.6, True, 1e4, 20.0, 500.0, {"action": 8}),
+            joint(
+                "dip",
+                "revolute",
+                2,
+                3,
+                [0, 0, 0.04],
+                [0, 1, 0],
+                0.0,
+                1.0,
+                True,
+                1e4,
+                20.0,
+                500.0,
+                {"coupled": 1, "ratio": 0.5},
+            ),
         ],
     }
+
+
+def toy_model(pieces, friction: float = 20.0, engine: _native.Engine | None = None, **kw):
+    engine = builtin_engine() if engine is None else engine
+    return mjm.build_model(
+        toy_hand(),
+        engine.task_config(),
+        pieces,
+        0.05,
+        np.eye(3),
+        0.02,
+        friction,
+        combine_friction=engine.combine_friction,
+        **kw,
+    )
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -82,20 +140,27 @@ def toy_hand(slide_kp=4e4, slide_kd=80.0, slide_fmax=1000.0) -> dict:
 
 
 @settings(max_examples=40, deadline=None)
-@given(hx=st.floats(0.1, 1.0), hy=st.floats(0.1, 1.0), hz=st.floats(0.1, 1.0), scale=st.floats(0.03, 0.2),
-       mass=st.floats(0.01, 0.3))
+@given(
+    hx=st.floats(0.1, 1.0),
+    hy=st.floats(0.1, 1.0),
+    hz=st.floats(0.1, 1.0),
+    scale=st.floats(0.03, 0.2),
+    mass=st.floats(0.01, 0.3),
+)
 def test_box_mass_properties_match_the_closed_form(hx, hy, hz, scale, mass):
     density = 1000.0
-    m, com, inertia = mjm.object_mass_properties([box_points(hx, hy, hz)], scale, density, mass,
-                                                keep_density_inertia=True)
+    m, com, inertia = mjm.object_mass_properties(
+        [box_points(hx, hy, hz)], scale, density, mass, keep_density_inertia=True
+    )
     a, b, c = 2 * hx * scale, 2 * hy * scale, 2 * hz * scale
     m1000 = density * a * b * c
     expected = m1000 / 12 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
     assert m == mass
     np.testing.assert_allclose(com, 0.0, atol=1e-12)
     np.testing.assert_allclose(inertia, expected, rtol=1e-9, atol=1e-15)
-    _, _, scaled = mjm.object_mass_properties([box_points(hx, hy, hz)], scale, density, mass,
-                                             keep_density_inertia=False)
+    _, _, scaled = mjm.object_mass_properties(
+        [box_points(hx, hy, hz)], scale, density, mass, keep_density_inertia=False
+    )
     np.testing.assert_allclose(scaled, expected * mass / m1000, rtol=1e-9, atol=1e-18)
 
 
@@ -111,48 +176,28 @@ def test_two_half_boxes_combine_like_the_whole_box():
     np.testing.assert_allclose(com, [0.6, -0.4, 0.2], atol=1e-12)
 
 
-def test_friction_combine_rules():
-    assert mjm.combine_friction("max", 20.0, 1.0) == 20.0
-    assert mjm.combine_friction("min", 20.0, 1.0) == 1.0
-    assert mjm.combine_friction("average", 20.0, 1.0) == 10.5
-    assert mjm.combine_friction("multiply", 20.0, 0.5) == 10.0
-    assert mjm.combine_friction("geometric_mean", 4.0, 1.0) == 2.0
-    with pytest.raises(ValueError, match="friction_combine"):
-        mjm.combine_friction("sum", 1.0, 1.0)
-
-
-def test_success_latch_follows_the_challenge_rule():
-    p = mjm.TaskParams.from_config(TASK_CONFIG)
-    up = mje._success_update
-    assert up(p, False, np.array([0.0, 0.0, 0.79]))  # inside the 12 cm ball
-    assert not up(p, False, np.array([0.0, 0.0, 0.77]))
-    assert up(p, False, np.array([1.0, 0.0, 0.9]))  # above the goal height, far off-centre
-    assert up(p, True, np.array([0.0, 0.0, 0.62]))  # latched stays latched
-    assert not up(p, True, np.array([1.6, 0.0, 0.62]))  # ... and clears outside the box
-    assert not up(p, True, np.array([0.0, 0.0, 2.0]))
-
-
-def test_task_config_errors_name_the_section_and_field():
-    bad = copy.deepcopy(TASK_CONFIG)
-    del bad["criteria"]["goal_radius"]
-    with pytest.raises(KeyError, match=r"task_config\.criteria: missing field 'goal_radius'"):
-        mjm.TaskParams.from_config(bad)
-    bad = copy.deepcopy(TASK_CONFIG)
-    bad["timing"]["physics_dt"] = -1.0
-    with pytest.raises(ValueError, match=r"task_config\.timing\.physics_dt"):
-        mjm.TaskParams.from_config(bad)
-    bad = copy.deepcopy(TASK_CONFIG)
-    bad["contact"]["friction_combine"] = "sum"
-    with pytest.raises(ValueError, match=r"task_config\.contact\.friction_combine"):
-        mjm.TaskParams.from_config(bad)
-    with pytest.raises(KeyError, match="missing section 'quirks'"):
-        mjm.TaskParams.from_config({k: v for k, v in TASK_CONFIG.items() if k != "quirks"})
+def test_task_params_read_the_engines_config_and_refuse_anything_else():
+    config = builtin_engine().task_config()
+    p = mjm.TaskParams.from_config(config)
+    assert p.physics_dt == config["timing"]["physics_dt"] and p.warmup_steps == config["timing"]["warmup_steps"]
+    assert p.table_size == tuple(config["scene"]["table_size"]) and p.table_top == config["scene"]["table_size"][2]
+    assert p.touch_distance == config["criteria"]["touch_distance"]
+    with pytest.raises(TypeError, match=r"engine\.task_config\(\)"):
+        mjm.TaskParams.from_config(json.dumps(config))  # type: ignore[arg-type]
+    with pytest.raises(
+        KeyError, match=r"no 'quirks\.friction_first_piece_only' \(expected the dict of engine\.task_config"
+    ):
+        mjm.TaskParams.from_config({k: v for k, v in config.items() if k != "quirks"})
 
 
 def test_hand_description_errors_name_the_field():
     hand = toy_hand()
     del hand["joints"][1]["stiffness"]
     with pytest.raises(KeyError, match=r"hand_desc\.joints\[1\]: missing field 'stiffness'"):
+        mjm.HandSpec.parse(hand)
+    hand = toy_hand()
+    del hand["joints"][1]["limited"]
+    with pytest.raises(KeyError, match=r"hand_desc\.joints\[1\]: missing field 'limited'"):
         mjm.HandSpec.parse(hand)
     hand = toy_hand()
     hand["joints"][2]["command"] = {"coupled": 2, "ratio": 1.0}
@@ -164,25 +209,27 @@ def test_hand_description_errors_name_the_field():
         mjm.HandSpec.parse(hand)
     hand = toy_hand()
     hand["links"][1]["colliders"][0]["type"] = "cone"
+    engine = builtin_engine()
     with pytest.raises(ValueError, match=r"hand_desc\.links\[1\]\.colliders\[0\]\.type"):
-        mjm.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, 20.0)
+        mjm.build_model(
+            hand,
+            engine.task_config(),
+            [cube(0.5)],
+            0.05,
+            np.eye(3),
+            0.02,
+            20.0,
+            combine_friction=engine.combine_friction,
+        )
 
 
-@settings(max_examples=50, deadline=None)
-@given(cmd=st.lists(st.floats(-12.0, 12.0), min_size=12, max_size=12))
-def test_joint_targets_add_the_wrist_offset_couple_and_clamp(cmd):
-    spec = mjm.HandSpec.parse(toy_hand())
-    p = mjm.TaskParams.from_config(TASK_CONFIG)
-    c = np.array(cmd)
-    t = spec.targets(c, p)
-    # slide: command 0 + (wrist_offset − root).x = 0, clamped to ±wrist_target_limit
-    assert t[0] == pytest.approx(np.clip(c[0], -10.0, 10.0))
-    hinge = np.clip(c[8], 0.0, 1.6)
-    assert t[1] == pytest.approx(hinge)
-    # the coupled joint follows 0.5 × the driver's unclamped target, then its own limits
-    assert t[2] == pytest.approx(np.clip(0.5 * c[8], 0.0, 1.0))
-    batch = spec.targets(np.stack([c, c]), p)
-    np.testing.assert_array_equal(batch, np.stack([t, t]))
+def test_the_toy_joints_are_limited_as_described():
+    m = toy_model([cube(0.5)])
+    limited = {j["name"]: j["limited"] for j in toy_hand()["joints"]}
+    for name, lim in limited.items():
+        jid = m.joint(f"hand/{name}").id
+        assert bool(m.jnt_limited[jid]) == lim, name
+    np.testing.assert_array_equal(m.jnt_range[m.joint("hand/hinge").id], [0.0, 1.6])
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -192,9 +239,43 @@ def test_joint_targets_add_the_wrist_offset_couple_and_clamp(cmd):
 
 def toy_scene(friction: float = 20.0, noslip_iterations: int = mjm.NOSLIP_ITERATIONS, **hand_kw) -> mje.MujocoScene:
     hand = toy_hand(**hand_kw)
-    model = mjm.build_model(hand, TASK_CONFIG, [cube(0.5)], 0.05, np.eye(3), 0.02, friction,
-                           noslip_iterations=noslip_iterations)
-    return mje.MujocoScene(model, hand, TASK_CONFIG)
+    engine = builtin_engine()
+    model = mjm.build_model(
+        hand,
+        engine.task_config(),
+        [cube(0.5)],
+        0.05,
+        np.eye(3),
+        0.02,
+        friction,
+        combine_friction=engine.combine_friction,
+        noslip_iterations=noslip_iterations,
+    )
+    return mje.MujocoScene(model, engine, hand, engine.task_config())
+
+
+def builtin_scene(engine: _native.Engine | None = None, **kw) -> mje.MujocoScene:
+    """The built-in hand with a 5 cm, 20 g cube object: the scene ``run_episode`` can run (the engine's hand)."""
+    engine = builtin_engine() if engine is None else engine
+    model = mjm.build_model(
+        engine.describe_hand(),
+        engine.task_config(),
+        [cube(0.5)],
+        0.05,
+        np.eye(3),
+        0.02,
+        20.0,
+        combine_friction=engine.combine_friction,
+        **kw,
+    )
+    return mje.MujocoScene(model, engine)
+
+
+def away_command() -> np.ndarray:
+    """The built-in hand's command 0.5 m along +x of the object, fingers open."""
+    cmd = np.zeros(_native.NUM_COMMANDS)
+    cmd[0] = 0.5
+    return cmd
 
 
 def test_pd_drive_settles_on_target_and_effort_limit_caps_the_force():
@@ -239,49 +320,55 @@ def test_hand_touches_only_the_object():
 
 def test_friction_on_the_first_piece_only_quirk_and_explicit_pairs():
     pieces = [cube(0.25, (-0.25, 0, 0)), cube(0.25, (0.25, 0, 0))]
-    cfg = copy.deepcopy(TASK_CONFIG)
-    cfg["quirks"]["friction_first_piece_only"] = True
-    m = mjm.build_model(toy_hand(), cfg, pieces, 0.05, np.eye(3), 0.02, 20.0)
+    quirk = {"quirks": {"friction_first_piece_only": True}}
+    m = toy_model(pieces, engine=builtin_engine(json.dumps(quirk)))
     assert m.geom_friction[m.geom("object/0").id][0] == 20.0
     assert m.geom_friction[m.geom("object/1").id][0] == 1.0  # other_pieces_friction
-    cfg["contact"]["friction_combine"] = "average"
-    m = mjm.build_model(toy_hand(), cfg, pieces, 0.05, np.eye(3), 0.02, 20.0)
+    assert m.npair == 0  # "max": MuJoCo's own combination
+    average = builtin_engine(json.dumps(dict(quirk, contact={"friction_combine": "average"})))
+    m = toy_model(pieces, engine=average)
     table = m.geom("table").id
     piece0 = m.geom("object/0").id
     pairs = {frozenset((int(a), int(b))): float(f[0]) for a, b, f in zip(m.pair_geom1, m.pair_geom2, m.pair_friction)}
     assert pairs[frozenset((piece0, table))] == pytest.approx(10.5)  # (20 + 1) / 2, as rapier's Average
+    assert pairs[frozenset((piece0, table))] == average.combine_friction(20.0, 1.0)
     assert m.geom_contype[piece0] == 0 and m.geom_conaffinity[piece0] == 0  # pairs only
 
 
 def test_a_mujoco_blow_up_is_a_failed_diverged_episode():
     import mujoco
 
-    scene = toy_scene()
-    # Explicit Euler cannot hold kp = 1e4 N·m/rad on 1e-5 kg·m² at 1/720 s (h·ω ≈ 44): MuJoCo's bad-qacc
-    # auto-reset fires, and the episode must end as diverged and failed, not carry on from the reset state.
+    # Explicit Euler cannot hold the finger drives at 1/720 s once the effort limit no longer bounds their force
+    # (kp = 1e4 N·m/rad on about 1e-3 kg·m² of armature: h·ω ≈ 4.4): MuJoCo's bad-qacc auto-reset fires (or the state turns
+    # non-finite), and the episode must end as diverged and failed, not carry on from the reset state.
+    scene = builtin_scene(builtin_engine(json.dumps({"quirks": {"drive_effort_limits": False}})))
     scene.model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
-    away = np.zeros(12)
-    away[0] = 0.5
+    away = away_command()
     plan = np.tile(away, (5, 1))
     plan[:, 8] = 1.5
     res = mje.run_episode(scene, away, plan, spawn_min_z=-0.025, rotation=np.eye(3))
     assert res["status"] == 1
     assert "mjWARN_BAD" in res["status_reason"] or "non-finite" in res["status_reason"]
     assert not res["success"] and not res["held"]
-    assert res["steps"] < 2 + 120 + 5 * 6
+    assert res["steps"] < builtin_engine().episode_steps(len(plan))
 
 
 def test_object_dropped_on_the_table_settles_at_table_top_minus_min_z():
-    scene = toy_scene()
+    scene = builtin_scene()
     pieces_min_z = -0.5 * 0.05
-    rot = np.eye(3)
-    away = np.zeros(12)
-    away[0] = 0.5  # the toy hand's box starts at the object's spawn point: slide it 0.5 m away
-    res = mje.run_episode(scene, away, np.tile(away, (2, 1)), spawn_min_z=pieces_min_z, rotation=rot)
+    away = away_command()  # the hand waits 0.5 m from the object
+    res = mje.run_episode(scene, away, np.tile(away, (2, 1)), spawn_min_z=pieces_min_z, rotation=np.eye(3))
     assert res["status"] == 0, res["status_reason"]
     assert res["settled_pos"][2] == pytest.approx(0.6 - pieces_min_z, abs=2e-4)
-    assert res["steps"] == 2 + 120 + 2 * 6
+    assert res["steps"] == 2 + 120 + 2 * 6 == builtin_engine().episode_steps(2)
     assert not res["success"] and res["success_step"] == -1
+
+
+def test_run_episode_needs_the_scene_of_the_engines_hand():
+    with pytest.raises(ValueError, match="the engine's joint targets are for 17 joints, the scene's hand has 3"):
+        mje.run_episode(
+            toy_scene(), away_command(), np.tile(away_command(), (2, 1)), spawn_min_z=-0.025, rotation=np.eye(3)
+        )
 
 
 def _pushed_box_slide(scene: mje.MujocoScene, press: float, push: float) -> float:
@@ -372,7 +459,9 @@ def test_replays_name_their_trajectory(scenario):
     got = [(scenario.objects.names[e.object_index], e.traj_index) for e in scenario.episodes]
     assert got == [(BOTTLE, 0), (BOWL, 0), (BOTTLE, 1), (BOWL, 1)]
     for e, (name, k) in zip(scenario.episodes, got):
-        traj = graspm3.load_trajectories(paths.graspm3_dir() / "trajectories" / f"{name}.npy").canonicalised(rewrap=False)  # physical
+        traj = graspm3.load_trajectories(paths.graspm3_dir() / "trajectories" / f"{name}.npy").canonicalised(
+            rewrap=False
+        )  # physical
         np.testing.assert_array_equal(e.plan, traj.grasp_seqs[k][1:])
         assert e.scale == float(traj.obj_scale[k])
 
@@ -411,14 +500,18 @@ def test_mujoco_contact_trace_reads_the_hand_object_contacts(scenario):
     assert (force, depth) == scene.hand_object_contact()
     # penetration: the deepest signed distance over every (hand geom, object geom) pair, queried directly
     m, d = scene.model, scene.data
-    deepest = max(-scene.mujoco.mj_geomDistance(m, d, gh, go, 0.01, None)
-                  for gh in scene.hand_geoms for go in scene.object_geoms)
+    deepest = max(
+        -scene.mujoco.mj_geomDistance(m, d, gh, go, 0.01, None) for gh in scene.hand_geoms for go in scene.object_geoms
+    )
     assert depth > 1e-3 and depth == pytest.approx(deepest, abs=1e-6)
     # force: positive, and at most the sum of the normal forces of the hand-object contacts (triangle inequality;
     # with elliptic cones a contact's first constraint row is its normal force)
-    rows = [int(d.contact.efc_address[c]) for c in range(d.ncon)
-            if {scene.geom_is_hand[d.contact.geom1[c]], scene.geom_is_hand[d.contact.geom2[c]]} == {True, False}
-            and (scene.geom_is_object[d.contact.geom1[c]] or scene.geom_is_object[d.contact.geom2[c]])]
+    rows = [
+        int(d.contact.efc_address[c])
+        for c in range(d.ncon)
+        if {scene.geom_is_hand[d.contact.geom1[c]], scene.geom_is_hand[d.contact.geom2[c]]} == {True, False}
+        and (scene.geom_is_object[d.contact.geom1[c]] or scene.geom_is_object[d.contact.geom2[c]])
+    ]
     assert 1.0 < force <= sum(d.efc_force[r] for r in rows) + 1e-9
     assert res["trace_contact"][0].tolist() == [0.0, 0.0]  # after the warm-up the hand is still away
 
@@ -444,8 +537,10 @@ def test_mujoco_collides_with_the_engines_object_hulls(scenario):
 
 
 def test_object_dropped_on_the_table_settles_at_the_rapier_height(scenario):
-    episodes = [mje.Episode(e.label, e.object_index, e.scale, e.rotation, _far_reset(e), e.plan[:1], e.mass,
-                           e.friction) for e in scenario.episodes]
+    episodes = [
+        mje.Episode(e.label, e.object_index, e.scale, e.rotation, _far_reset(e), e.plan[:1], e.mass, e.friction)
+        for e in scenario.episodes
+    ]
     rapier = scenario.engine.rollout(scenario.batch(episodes))
     for i, e in enumerate(episodes):
         res = scenario.run_mujoco(e)
@@ -459,19 +554,33 @@ def test_object_dropped_on_the_table_settles_at_the_rapier_height(scenario):
 
 def test_compare_counts_agreement_and_position_differences():
     labels = ["a", "b", "c"]
-    rapier = {"success": np.array([True, False, True]), "held": np.array([True, False, False]),
-              "status": np.array([0, 0, 1], dtype=np.uint8), "status_reason": ["", "", "diverged"],
-              "final_obj_pos": np.array([[0, 0, 0.9], [0, 0, 0.65], [5, 5, 5]]),
-              "settled_pos": np.array([[0, 0, 0.65], [0, 0, 0.65], [0, 0, 0.65]]),
-              "final_lift": np.array([0.25, 0.0, 0.0]), "success_step": np.array([50, -1, 40])}
+    rapier = {
+        "success": np.array([True, False, True]),
+        "held": np.array([True, False, False]),
+        "status": np.array([0, 0, 1], dtype=np.uint8),
+        "status_reason": ["", "", "diverged"],
+        "final_obj_pos": np.array([[0, 0, 0.9], [0, 0, 0.65], [5, 5, 5]]),
+        "settled_pos": np.array([[0, 0, 0.65], [0, 0, 0.65], [0, 0, 0.65]]),
+        "final_lift": np.array([0.25, 0.0, 0.0]),
+        "success_step": np.array([50, -1, 40]),
+    }
 
     def mj(success, held, final, status=0):
-        return {"success": success, "held": held, "final_obj_pos": np.array(final), "status": status,
-                "settled_pos": np.array([0, 0, 0.651]), "final_lift": 0.0, "success_step": -1,
-                "status_reason": "", "warnings": {}}
+        return {
+            "success": success,
+            "held": held,
+            "final_obj_pos": np.array(final),
+            "status": status,
+            "settled_pos": np.array([0, 0, 0.651]),
+            "final_lift": 0.0,
+            "success_step": -1,
+            "status_reason": "",
+            "warnings": {},
+        }
 
-    report = xc.compare(labels, rapier, [mj(True, True, [0, 0.003, 0.9]), mj(True, False, [0, 0, 0.65]),
-                                         mj(False, False, [0, 0, 0.6])])
+    report = xc.compare(
+        labels, rapier, [mj(True, True, [0, 0.003, 0.9]), mj(True, False, [0, 0, 0.65]), mj(False, False, [0, 0, 0.6])]
+    )
     # "c" diverged in rapier, so it counts as failed there whatever its flags say: a agrees, b does not, c does
     assert report["success_agreement"] == pytest.approx(2 / 3)
     assert report["held_agreement"] == pytest.approx(1.0)
@@ -522,8 +631,9 @@ def test_crosscheck_command_on_a_few_episodes(graspm3_root, tmp_path, capsys):
     parser = argparse.ArgumentParser()
     xc.register(parser.add_subparsers())
     out = tmp_path / "report.json"
-    args = parser.parse_args(["crosscheck", "--objects", BOTTLE, "--max-episodes", "3", "--json", str(out),
-                              "--no-progress"])
+    args = parser.parse_args(
+        ["crosscheck", "--objects", BOTTLE, "--max-episodes", "3", "--json", str(out), "--no-progress"]
+    )
     assert args.func(args) == 0
     printed = capsys.readouterr().out
     assert "success agreement:" in printed and "final object position difference" in printed
@@ -561,13 +671,19 @@ def test_mujoco_cache_returns_what_a_fresh_run_gives_and_keys_on_what_mujoco_rea
         else:
             assert back[name] == value and type(back[name]) is type(value), name
     # rapier-only settings leave the key alone; what MuJoCo reads changes it
-    rapier_only = xc.make_scenario(object_names=[BOTTLE, BOWL], max_episodes=1,
-                                   config={"contact": {"natural_frequency": 60.0}, "solver": {"pgs_iterations": 8}})
+    rapier_only = xc.make_scenario(
+        object_names=[BOTTLE, BOWL],
+        max_episodes=1,
+        config={"contact": {"natural_frequency": 60.0}, "solver": {"pgs_iterations": 8}},
+    )
     assert cache.key(rapier_only, rapier_only.episodes[0], record=True) == key
     assert cache.key(scenario, episode, record=False) != key
     assert cache.key(scenario, scenario.episodes[2], record=True) != key  # the bottle's next trajectory
-    for config in ({"object": {"default_friction": 5.0}}, {"timing": {"warmup_steps": 60}},
-                   {"hand_model": {"finger_drive": {"armature": 0.002}}}):
+    for config in (
+        {"object": {"default_friction": 5.0}},
+        {"timing": {"warmup_steps": 60}},
+        {"hand_model": {"finger_drive": {"armature": 0.002}}},
+    ):
         other = xc.make_scenario(object_names=[BOTTLE, BOWL], max_episodes=1, config=config)
         assert cache.key(other, other.episodes[0], record=True) != key, config
     softer = xc.make_scenario(object_names=[BOTTLE, BOWL], max_episodes=1, noslip_iterations=0)
@@ -593,8 +709,22 @@ def test_crosscheck_command_reuses_its_mujoco_cache(graspm3_root, tmp_path, caps
     reports = []
     for run, config in enumerate(("{}", '{"solver": {"pgs_iterations": 16}}', "{}")):
         out = tmp_path / f"report{run}.json"
-        args = parser.parse_args(["crosscheck", "--objects", BOTTLE, "--max-episodes", "2", "--json", str(out),
-                                  "--no-progress", "--config", config, "--mujoco-cache", str(tmp_path / "mj")])
+        args = parser.parse_args(
+            [
+                "crosscheck",
+                "--objects",
+                BOTTLE,
+                "--max-episodes",
+                "2",
+                "--json",
+                str(out),
+                "--no-progress",
+                "--config",
+                config,
+                "--mujoco-cache",
+                str(tmp_path / "mj"),
+            ]
+        )
         assert args.func(args) == 0
         reports.append(json.loads(out.read_text()))
     assert "MuJoCo cache" in capsys.readouterr().out
@@ -617,3 +747,17 @@ def test_engine_variant_simulates_what_the_scenarios_engine_does(scenario):
     assert cfg["solver"]["pgs_iterations"] == 48
     assert dict(cfg, solver=None) == dict(scenario.task_config, solver=None)  # the profile and the rest kept
     assert cfg["solver"]["substeps"] == scenario.task_config["solver"]["substeps"]
+
+
+@pytest.mark.parametrize(
+    "gap, touching", [(0.001, True), (0.0019, True), (0.0021, False), (0.005, False), (0.5, False)]
+)
+def test_touching_means_within_the_touch_distance(gap, touching):
+    # The toy hand's 2 cm box beside the 5 cm cube resting on the table, ``gap`` apart along x (touch_distance
+    # 2 mm): no contact, so only the distance query decides.
+    scene = toy_scene()
+    scene.reset(np.array([0.01 + 0.025 + gap, 0.0, 0.0]))
+    scene.place_object(np.array([0.0, 0.0, 0.6 + 0.025]), np.array([1.0, 0.0, 0.0, 0.0]))
+    assert scene.params.touch_distance == 0.002
+    assert len(scene._hand_object_contacts()) == 0
+    assert scene.touching_hand() is touching

@@ -42,8 +42,10 @@ def graspm3_root() -> Path:
 
 @pytest.fixture(scope="module")
 def all_trajectories(graspm3_root: Path) -> list[graspm3.Trajectories]:
-    return [graspm3.load_trajectories(graspm3_root / "trajectories" / f"{code}.npy")
-            for code in graspm3.list_objects(graspm3_root / "trajectories")]
+    return [
+        graspm3.load_trajectories(graspm3_root / "trajectories" / f"{code}.npy")
+        for code in graspm3.list_objects(graspm3_root / "trajectories")
+    ]
 
 
 def _concat(trajs: list[graspm3.Trajectories]) -> tuple[np.ndarray, np.ndarray]:
@@ -127,8 +129,10 @@ def test_euler_jump_statistic_matches_the_challenge(graspm3_root, all_trajectori
     canon, _ = graspm3.canonicalise(seqs, rot)
     jumps = graspm3.count_euler_jumps(canon)
     fraction = jumps / len(canon)
-    print(f"canonicalised replays with a 2π jump: {jumps}/{len(canon)} = {fraction:.2%} "
-          f"(per axis roll/pitch/yaw: {graspm3.euler_jumps(canon).sum(axis=0).tolist()})")
+    print(
+        f"canonicalised replays with a 2π jump: {jumps}/{len(canon)} = {fraction:.2%} "
+        f"(per axis roll/pitch/yaw: {graspm3.euler_jumps(canon).sum(axis=0).tolist()})"
+    )
     assert 0.06 <= fraction <= 0.11  # the full 75-object set: 197/2329 = 8.5% (task-spec §11.7)
     # trajectory by trajectory, the labels (derived from the challenge's own files) agree exactly
     labels = graspm3.load_labels(graspm3_root / "isaac_replay_labels.json")
@@ -146,8 +150,10 @@ def test_spawn_min_z_matches_brute_force_and_isaac_settled_heights(graspm3_root)
     for (code, i), trace in traces.items():
         if code not in cache:
             mesh = graspm3.load_meshdata(graspm3_root / "meshdata", code)
-            cache[code] = (graspm3.surface_samples(mesh.surface, 2048, 0),
-                           graspm3.load_trajectories(graspm3_root / "trajectories" / f"{code}.npy"))
+            cache[code] = (
+                graspm3.surface_samples(mesh.surface, 2048, 0),
+                graspm3.load_trajectories(graspm3_root / "trajectories" / f"{code}.npy"),
+            )
         samples, traj = cache[code]
         min_z = graspm3.spawn_min_z(samples, traj.obj_rotmat[i], traj.obj_scale[i])
         residual.append(trace.settled_z - (0.6 - min_z))
@@ -177,7 +183,8 @@ def test_labels_and_traces_are_consistent(graspm3_root):
         assert trace.object_z.shape == (70,)
         assert trace.object_z[0] == pytest.approx(trace.settled_z, abs=1e-4)
     assert [r.traj_index for r in labels.for_object(labels.records[0].object)] == sorted(
-        r.traj_index for r in labels.records if r.object == labels.records[0].object)
+        r.traj_index for r in labels.records if r.object == labels.records[0].object
+    )
 
 
 # --- malformed files -------------------------------------------------------------------------------------------
@@ -201,22 +208,25 @@ def test_a_good_synthetic_file_loads(tmp_path):
     assert t.object == "thing" and len(t) == 2 and t.grasp_seqs.dtype == np.float64
 
 
-@pytest.mark.parametrize("mutate, key", [
-    (lambda d: d.pop("grasp_seqs"), "grasp_seqs"),
-    (lambda d: d.pop("obj_rotmat"), "obj_rotmat"),
-    (lambda d: d.pop("obj_scale"), "obj_scale"),
-    (lambda d: d.__setitem__("grasp_seqs", np.zeros((2, 69, 12))), "grasp_seqs"),
-    (lambda d: d.__setitem__("grasp_seqs", np.zeros((2, 70, 11))), "grasp_seqs"),
-    (lambda d: d["grasp_seqs"].__setitem__((1, 5, 3), np.nan), "grasp_seqs"),
-    (lambda d: d.__setitem__("obj_rotmat", np.zeros((3, 3, 3))), "obj_rotmat"),
-    (lambda d: d["obj_rotmat"].__setitem__((0, 0, 0), 2.0), "obj_rotmat"),
-    (lambda d: d.__setitem__("obj_rotmat", -np.broadcast_to(np.eye(3), (2, 3, 3)).copy()), "obj_rotmat"),
-    (lambda d: d["obj_scale"].__setitem__(1, -0.1), "obj_scale"),
-    (lambda d: d.__setitem__("obj_scale", np.array([0.1, np.inf])), "obj_scale"),
-    (lambda d: d.__setitem__("obj_scale", np.full(3, 0.1)), "obj_scale"),
-    (lambda d: d.__setitem__("obj_code_idx", ["a", "b"]), "obj_code_idx"),
-    (lambda d: d.__setitem__("grasp_seqs", np.array([["x"] * 12] * 70 * 2).reshape(2, 70, 12)), "grasp_seqs"),
-])
+@pytest.mark.parametrize(
+    "mutate, key",
+    [
+        (lambda d: d.pop("grasp_seqs"), "grasp_seqs"),
+        (lambda d: d.pop("obj_rotmat"), "obj_rotmat"),
+        (lambda d: d.pop("obj_scale"), "obj_scale"),
+        (lambda d: d.__setitem__("grasp_seqs", np.zeros((2, 69, 12))), "grasp_seqs"),
+        (lambda d: d.__setitem__("grasp_seqs", np.zeros((2, 70, 11))), "grasp_seqs"),
+        (lambda d: d["grasp_seqs"].__setitem__((1, 5, 3), np.nan), "grasp_seqs"),
+        (lambda d: d.__setitem__("obj_rotmat", np.zeros((3, 3, 3))), "obj_rotmat"),
+        (lambda d: d["obj_rotmat"].__setitem__((0, 0, 0), 2.0), "obj_rotmat"),
+        (lambda d: d.__setitem__("obj_rotmat", -np.broadcast_to(np.eye(3), (2, 3, 3)).copy()), "obj_rotmat"),
+        (lambda d: d["obj_scale"].__setitem__(1, -0.1), "obj_scale"),
+        (lambda d: d.__setitem__("obj_scale", np.array([0.1, np.inf])), "obj_scale"),
+        (lambda d: d.__setitem__("obj_scale", np.full(3, 0.1)), "obj_scale"),
+        (lambda d: d.__setitem__("obj_code_idx", ["a", "b"]), "obj_code_idx"),
+        (lambda d: d.__setitem__("grasp_seqs", np.array([["x"] * 12] * 70 * 2).reshape(2, 70, 12)), "grasp_seqs"),
+    ],
+)
 def test_malformed_trajectory_files_name_file_and_key(tmp_path, mutate, key):
     d = _good_dict()
     mutate(d)
@@ -262,9 +272,11 @@ TETRA = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\
 
 
 def _urdf(names: list[str]) -> str:
-    return "<robot><link name='body'>" + "".join(
-        f'<collision><geometry><mesh filename="{n}" scale="1 1 1"/></geometry></collision>' for n in names
-    ) + "</link></robot>"
+    return (
+        "<robot><link name='body'>"
+        + "".join(f'<collision><geometry><mesh filename="{n}" scale="1 1 1"/></geometry></collision>' for n in names)
+        + "</link></robot>"
+    )
 
 
 def test_meshdata_piece_order_follows_the_urdf_then_numbers(tmp_path):
@@ -313,8 +325,12 @@ def test_malformed_label_and_trace_files_name_file_and_field(tmp_path):
     with pytest.raises(ValueError, match=re.escape(str(bad))):
         graspm3.load_labels(bad)
     record = {"object": "a", "traj_index": 0, "label": "success", "first_success_frame": 40, "final_rise_m": 0.3}
-    for field_name, value, expect in [("label", "maybe", "label"), ("traj_index", "0", "traj_index"),
-                                      ("traj_index", True, "traj_index"), ("object", None, "object")]:
+    for field_name, value, expect in [
+        ("label", "maybe", "label"),
+        ("traj_index", "0", "traj_index"),
+        ("traj_index", True, "traj_index"),
+        ("object", None, "object"),
+    ]:
         rec = dict(record, **{field_name: value})
         bad.write_text(json.dumps({"header": {}, "records": [record, rec]}))
         with pytest.raises(ValueError, match=re.escape(str(bad)) + r".*records\[1\]" + f".*{expect}"):
@@ -328,8 +344,13 @@ def test_malformed_label_and_trace_files_name_file_and_field(tmp_path):
     with pytest.raises(ValueError, match="duplicate"):
         graspm3.load_labels(bad)
     traces = tmp_path / "traces.json"
-    trace = {"traj_index": 1, "settled_z": 0.65, "object_z_per_frame": [0.65] * 70, "first_success_frame": 50,
-             "rise_final_m": 0.3}
+    trace = {
+        "traj_index": 1,
+        "settled_z": 0.65,
+        "object_z_per_frame": [0.65] * 70,
+        "first_success_frame": 50,
+        "rise_final_m": 0.3,
+    }
     traces.write_text(json.dumps({"objects": {"a": [trace]}}))
     assert graspm3.load_success_traces(traces)[("a", 1)].settled_z == 0.65
     traces.write_text(json.dumps({"objects": {"a": [dict(trace, object_z_per_frame=[0.65] * 69)]}}))
@@ -362,7 +383,8 @@ def _random_trajectories(seed: int, b: int, t: int, step: float) -> tuple[np.nda
     seqs[:, 0, :3] = rng.uniform(-0.3, 0.3, size=(b, 3))
     seqs[:, :, :3] = seqs[:, :1, :3] + np.cumsum(rng.normal(scale=0.01, size=(b, t, 3)), axis=1)
     seqs[:, :, 3:6] = rng.uniform(-math.pi, math.pi, size=(b, 1, 3)) + np.cumsum(
-        rng.normal(scale=step, size=(b, t, 3)), axis=1)
+        rng.normal(scale=step, size=(b, t, 3)), axis=1
+    )
     seqs[:, :, 6:] = rng.uniform(0, 1.4, size=(b, t, 6))
     return seqs, Rotation.random(b, random_state=seed % (2**32)).as_matrix()
 
@@ -388,8 +410,9 @@ def test_canonicalise_invariants(seed, b, t, step):
     # canonicalising again is the identity (φ = 0): same rotations, same positions
     again, again_rot = graspm3.canonicalise(canon, canon_rot)
     assert np.allclose(again[..., :3], canon[..., :3], atol=1e-12) and np.allclose(again_rot, canon_rot, atol=1e-12)
-    assert np.allclose(graspm3.euler_xyz_to_matrix(again[..., 3:6]), graspm3.euler_xyz_to_matrix(canon[..., 3:6]),
-                       atol=1e-9)
+    assert np.allclose(
+        graspm3.euler_xyz_to_matrix(again[..., 3:6]), graspm3.euler_xyz_to_matrix(canon[..., 3:6]), atol=1e-9
+    )
 
 
 @settings(max_examples=40, deadline=None)
@@ -397,8 +420,9 @@ def test_canonicalise_invariants(seed, b, t, step):
 def test_continuous_variant_equals_np_unwrap_away_from_gimbal(seed, t):
     rng = np.random.default_rng(seed)
     angles = np.zeros((3, t, 3))
-    angles[..., 1] = np.clip(rng.uniform(-0.8, 0.8, (3, 1)) + np.cumsum(rng.normal(scale=0.02, size=(3, t)), 1),
-                             -1.2, 1.2)
+    angles[..., 1] = np.clip(
+        rng.uniform(-0.8, 0.8, (3, 1)) + np.cumsum(rng.normal(scale=0.02, size=(3, t)), 1), -1.2, 1.2
+    )
     for k in (0, 2):
         angles[..., k] = rng.uniform(-math.pi, math.pi, (3, 1)) + np.cumsum(rng.normal(scale=0.2, size=(3, t)), 1)
     principal = graspm3.matrix_to_euler_xyz(graspm3.euler_xyz_to_matrix(angles))
@@ -436,8 +460,10 @@ def test_surface_samples_are_deterministic_on_the_surface_and_area_uniform():
     assert not np.array_equal(a, graspm3.surface_samples(cube, 3000, 8))
     assert np.all(np.isclose(np.abs(a), 0.5).any(axis=1)) and np.all(np.abs(a) <= 0.5 + 1e-12)
     # two triangles of areas 1 and 3: a quarter of the samples on the first
-    two = graspm3.Surface(np.array([[0, 0, 0], [2, 0, 0], [0, 1, 0], [10, 0, 0], [13, 0, 0], [10, 2, 0]], float),
-                       np.array([[0, 1, 2], [3, 4, 5]]))
+    two = graspm3.Surface(
+        np.array([[0, 0, 0], [2, 0, 0], [0, 1, 0], [10, 0, 0], [13, 0, 0], [10, 2, 0]], float),
+        np.array([[0, 1, 2], [3, 4, 5]]),
+    )
     pts = graspm3.surface_samples(two, 20000, 1)
     share = np.mean(pts[:, 0] < 5)
     assert abs(share - 0.25) < 4 * math.sqrt(0.25 * 0.75 / 20000)
@@ -535,14 +561,19 @@ def test_portable_references_round_trip(tmp_path, monkeypatch):
     elsewhere = tmp_path / "mine.urdf"  # outside the assets, the data and the checkout: kept absolute
     assert paths.portable(elsewhere) == str(elsewhere.resolve())
     assert paths.resolve_ref(str(elsewhere)) == elsewhere
-    assert paths.portable_label(f"GraspM3 meshdata ({data_folder / 'graspm3'})") == "GraspM3 meshdata ($DEXWARP_DATA/graspm3)"
+    assert (
+        paths.portable_label(f"GraspM3 meshdata ({data_folder / 'graspm3'})")
+        == "GraspM3 meshdata ($DEXWARP_DATA/graspm3)"
+    )
     assert paths.portable_label("scripted side grasp (episode 4)") == "scripted side grasp (episode 4)"
     root = paths.repo_root()
     if root is not None:  # inside the checkout: relative to it
         model = root / "models" / "graspm3-sample" / "model.pt"
         assert paths.portable(model) == "models/graspm3-sample/model.pt"
         assert paths.resolve_ref("models/graspm3-sample/model.pt") == model
-        assert paths.portable(root / "assets" / "hand" / "o6_builtin.urdf") == "assets/hand/o6_builtin.urdf"  # via the link
+        assert (
+            paths.portable(root / "assets" / "hand" / "o6_builtin.urdf") == "assets/hand/o6_builtin.urdf"
+        )  # via the link
 
 
 def test_recorded_builtin_hand_is_this_machines_not_another_checkouts(tmp_path):
@@ -580,8 +611,16 @@ def test_committed_records_hold_no_absolute_paths():
     import torch
 
     assert _ABSOLUTE.search("hand (/home/me/hand.urdf)") and not _ABSOLUTE.search("assets/hand/x.urdf, 3/4")
-    files = sorted({*(root / "assets").rglob("*.json"), *(root / "models").rglob("*.json"), *(root / "models").rglob("*.log"),
-                    *(root / "models").rglob("*.toml"), *(root / "models").rglob("*.pt"), paths.builtin_encoder()})
+    files = sorted(
+        {
+            *(root / "assets").rglob("*.json"),
+            *(root / "models").rglob("*.json"),
+            *(root / "models").rglob("*.log"),
+            *(root / "models").rglob("*.toml"),
+            *(root / "models").rglob("*.pt"),
+            paths.builtin_encoder(),
+        }
+    )
     assert any(f.name == "builtin_demo.json" for f in files) and any(f.name == "model.pt" for f in files)
     for f in files:
         if f.suffix == ".pt":

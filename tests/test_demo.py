@@ -13,8 +13,13 @@ from dexwarp_rs.fidelity import replay
 
 
 def small_demo(**kw) -> demo.Demo:
-    base = dict(actions=np.arange(24.0).reshape(2, 12), reset_command=np.zeros(12), object_pos=[0, 0, 0.65],
-                lift_onset=2, wrist_offset=[0, 0, 0.6025])
+    base = dict(
+        actions=np.arange(24.0).reshape(2, 12),
+        reset_command=np.zeros(12),
+        object_pos=[0, 0, 0.65],
+        lift_onset=2,
+        wrist_offset=[0, 0, 0.6025],
+    )
     base.update(kw)
     return demo.Demo(**base)
 
@@ -28,12 +33,15 @@ def test_demo_file_round_trip_keeps_numbers_and_identity(tmp_path):
     assert small_demo(lift_onset=2, actions=d.actions + 1e-9).identity() != d.identity()
 
 
-@pytest.mark.parametrize("kw, field", [
-    (dict(actions=np.zeros((2, 11))), "actions"),
-    (dict(object_pos=[0, np.nan, 0]), "object_pos"),
-    (dict(lift_onset=3), "lift_onset"),
-    (dict(lift_onset=1), "lift_onset"),
-])
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        (dict(actions=np.zeros((2, 11))), "actions"),
+        (dict(object_pos=[0, np.nan, 0]), "object_pos"),
+        (dict(lift_onset=3), "lift_onset"),
+        (dict(lift_onset=1), "lift_onset"),
+    ],
+)
 def test_bad_demo_fields_are_named(kw, field):
     with pytest.raises(ValueError, match=field):
         small_demo(**kw)
@@ -66,13 +74,14 @@ def test_scripted_candidate_has_graspm3_timing():
     eps = shapes.load_builtin_episodes("bottle_small")
     k = next(i for i in range(len(eps)) if scripted.is_upright(eps.obj_rotmat[i]))
     params = scripted.DEFAULT_GRID[0]
-    seq = scripted.candidate(eps.reset_command[k], objs.surface_points[0], float(eps.obj_scale[k]),
-                             eps.obj_rotmat[k], params)
+    seq = scripted.candidate(
+        eps.reset_command[k], objs.surface_points[0], float(eps.obj_scale[k]), eps.obj_rotmat[k], params
+    )
     assert seq.shape == (scripted.FRAMES, 12)
     np.testing.assert_array_equal(seq[0], eps.reset_command[k])
-    lift = np.diff(seq[scripted.LIFT_START - 1:, 2])
+    lift = np.diff(seq[scripted.LIFT_START - 1 :, 2])
     np.testing.assert_allclose(lift, scripted.LIFT_PER_FRAME, atol=1e-12)
-    assert np.all(np.abs(np.diff(seq[:scripted.LIFT_START, 2])) < 0.02)  # no jump before the lift
+    assert np.all(np.abs(np.diff(seq[: scripted.LIFT_START, 2])) < 0.02)  # no jump before the lift
     assert np.max(np.abs(np.diff(seq[:, 3:6], axis=0))) < np.pi / 2  # Euler targets continuous
     closed = seq[scripted.CLOSED_FRAME, 6:12]
     np.testing.assert_allclose(seq[-1, 6:12], closed)
@@ -131,8 +140,13 @@ def test_confusion_counts_only_labelled_episodes():
     ours = np.array([True, True, False, False, True])
     labels = ["success", "failure", "success", "failure", "unknown"]
     c = replay.confusion(ours, labels)
-    assert (c["both_success"], c["dexwarp_success_isaac_failure"], c["dexwarp_failure_isaac_success"],
-            c["both_failure"], c["labelled"]) == (1, 1, 1, 1, 4)
+    assert (
+        c["both_success"],
+        c["dexwarp_success_isaac_failure"],
+        c["dexwarp_failure_isaac_success"],
+        c["both_failure"],
+        c["labelled"],
+    ) == (1, 1, 1, 1, 4)
     assert c["agreement"] == 0.5 and c["isaac_successes_reproduced"] == 0.5
 
 
@@ -153,11 +167,15 @@ def test_pick_keeps_the_best_ranked_verified_candidate():
     ids = dict(zip(objs.names, objs.register(eng)))
     good = demo.Candidate(d.object, np.vstack([d.reset_command, d.actions]), d.scale, d.rotation, "good")
     still = np.vstack([d.reset_command] * (len(d.actions) + 1))  # never moves: cannot verify
-    cands = [good, demo.Candidate(d.object, still, d.scale, d.rotation, "still"),
-             demo.Candidate(d.object, good.seq, d.scale, d.rotation, "good again")]
+    cands = [
+        good,
+        demo.Candidate(d.object, still, d.scale, d.rotation, "still"),
+        demo.Candidate(d.object, good.seq, d.scale, d.rotation, "good again"),
+    ]
     ranks = {"good": 0.1, "good again": 0.7}
-    kept, outcomes = demo.pick(eng, ids, cands, label, "physical", 0.02, 20.0, progress=False,
-                               rank=lambda dm: ranks[dm.source])
+    kept, outcomes = demo.pick(
+        eng, ids, cands, label, "physical", 0.02, 20.0, progress=False, rank=lambda dm: ranks[dm.source]
+    )
     assert kept.source == "good again" and kept.verification["rank"] == 0.7
     assert "rank" not in outcomes[1] and outcomes[0]["rank"] == 0.1  # only verified candidates are ranked
     plain, _ = demo.pick(eng, ids, cands, label, "physical", 0.02, 20.0, progress=False)
@@ -185,10 +203,16 @@ def test_trace_fidelity_against_isaac_height_traces():
     rs = replay.ReplaySet(["a", "a", "b"], np.array([0, 1, 0]), None)
     pose = np.zeros((3, frames, 7))
     pose[0, :, 2], pose[1, :, 2], pose[2, :, 2] = ours_ok, ours_miss, ours_ok
-    res = {"trace_index": np.array([0, 1, 2]), "trace_obj_pose": pose, "success": np.array([True, False, True]),
-           "settled_pos": np.array([[0, 0, 0.6505], [0, 0, 0.65], [0, 0, 0.65]])}
-    traces = {("a", 0): SimpleNamespace(object_z=isaac, settled_z=0.65),
-              ("a", 1): SimpleNamespace(object_z=isaac, settled_z=0.65)}  # ("b", 0) has no Isaac trace
+    res = {
+        "trace_index": np.array([0, 1, 2]),
+        "trace_obj_pose": pose,
+        "success": np.array([True, False, True]),
+        "settled_pos": np.array([[0, 0, 0.6505], [0, 0, 0.65], [0, 0, 0.65]]),
+    }
+    traces = {
+        ("a", 0): SimpleNamespace(object_z=isaac, settled_z=0.65),
+        ("a", 1): SimpleNamespace(object_z=isaac, settled_z=0.65),
+    }  # ("b", 0) has no Isaac trace
     t = replay.trace_fidelity(rs, res, traces)
     assert t["episodes"] == 2 and t["reproduced"] == 0.5
     assert t["height_rms_m"]["median_on_reproduced"] == pytest.approx(0.001)
@@ -218,11 +242,17 @@ def test_trace_fidelity_separates_objects_isaac_drops_after_lifting():
     rs = replay.ReplaySet(["a", "a", "a"], np.array([0, 1, 2]), None)
     pose = np.zeros((3, frames, 7))
     pose[:, :, 2] = lift  # dexwarp lifts all three the whole way
-    res = {"trace_index": np.array([0, 1, 2]), "trace_obj_pose": pose, "success": np.array([True, True, True]),
-           "settled_pos": np.tile([0.0, 0.0, 0.65], (3, 1))}
-    traces = {("a", 0): SimpleNamespace(object_z=lift, settled_z=0.65),
-              ("a", 1): SimpleNamespace(object_z=dropped, settled_z=0.65),
-              ("a", 2): SimpleNamespace(object_z=lagging, settled_z=0.65)}
+    res = {
+        "trace_index": np.array([0, 1, 2]),
+        "trace_obj_pose": pose,
+        "success": np.array([True, True, True]),
+        "settled_pos": np.tile([0.0, 0.0, 0.65], (3, 1)),
+    }
+    traces = {
+        ("a", 0): SimpleNamespace(object_z=lift, settled_z=0.65),
+        ("a", 1): SimpleNamespace(object_z=dropped, settled_z=0.65),
+        ("a", 2): SimpleNamespace(object_z=lagging, settled_z=0.65),
+    }
     t = replay.trace_fidelity(rs, res, traces)
     rms = [np.sqrt(np.mean((lift - z) ** 2)) for z in (lift, dropped, lagging)]
     assert rms[0] == 0 and rms[1] > 0.02 and rms[2] > 0.02
@@ -234,9 +264,11 @@ def test_trace_fidelity_separates_objects_isaac_drops_after_lifting():
 
 def test_hold_metrics_on_synthetic_traces():
     # one driven finger joint (joint 1, action 6), one coupled joint and one wrist joint that must be ignored
-    joints = [{"kind": "prismatic", "command": {"action": 0}},
-              {"kind": "revolute", "command": {"action": 6}},
-              {"kind": "revolute", "command": {"coupled_to": 1, "ratio": 1.2}}]
+    joints = [
+        {"kind": "prismatic", "command": {"action": 0}},
+        {"kind": "revolute", "command": {"action": 6}},
+        {"kind": "revolute", "command": {"coupled_to": 1, "ratio": 1.2}},
+    ]
     frames = 70
     plans = np.zeros((3, frames - 1, 12))
     plans[:, :, 6] = 1.0  # finger target 1 rad all along

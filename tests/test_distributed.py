@@ -68,9 +68,21 @@ def test_two_ranks_equal_one_rank(tmp_path):
     for r in ranks:
         assert r["lr"] == pytest.approx(lr, rel=1e-12)
         for key, value in state.items():
-            torch.testing.assert_close(r["state"][key], value, rtol=1e-9, atol=1e-11, msg=lambda m, key=key: f"{key}: {m}")
+            torch.testing.assert_close(
+                r["state"][key], value, rtol=1e-9, atol=1e-11, msg=lambda m, key=key: f"{key}: {m}"
+            )
         for got, want in zip(r["metrics"], metrics):
-            for key in ("policy_loss", "value_loss", "kl", "kl_k3", "grad_norm", "adv_mean", "adv_std", "clip_fraction", "episodes"):
+            for key in (
+                "policy_loss",
+                "value_loss",
+                "kl",
+                "kl_k3",
+                "grad_norm",
+                "adv_mean",
+                "adv_std",
+                "clip_fraction",
+                "episodes",
+            ):
                 assert got[key] == pytest.approx(want[key], rel=1e-8, abs=1e-12), key
     # the update did move the parameters, so the equality is not trivially that of the initial weights
     torch.manual_seed(0)

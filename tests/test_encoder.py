@@ -24,6 +24,7 @@ SMALL = EncoderConfig(num_points=64, point_mlp=(16, 32), decoder_hidden=(32,))
 
 def _brute_chamfer(a: np.ndarray, b: np.ndarray) -> float:
     """Nested loops over points: mean over a of the nearest squared distance in b, plus the reverse."""
+
     def one_way(x, y):
         total = 0.0
         for p in x:

@@ -64,12 +64,22 @@ def test_rollout_result_keys_shapes_and_dtypes(engine):
     res = engine.rollout(batch.as_dict(), record=np.array([True, False, True]))
     n = 3
     expect = {
-        "success": ((n,), np.bool_), "held": ((n,), np.bool_), "success_step": ((n,), np.int64),
-        "max_lift": ((n,), np.float64), "final_lift": ((n,), np.float64), "settled_pos": ((n, 3), np.float64),
-        "final_obj_pos": ((n, 3), np.float64), "final_obj_quat": ((n, 4), np.float64),
-        "palm_pose0": ((n, 7), np.float64), "obj_pose0": ((n, 7), np.float64), "steps": ((n,), np.int64),
-        "status": ((n,), np.uint8), "trace_index": ((2,), np.int64), "trace_palm_pose": ((2, 6, 7), np.float64),
-        "trace_obj_pose": ((2, 6, 7), np.float64), "trace_joint_pos": ((2, 6, 17), np.float64),
+        "success": ((n,), np.bool_),
+        "held": ((n,), np.bool_),
+        "success_step": ((n,), np.int64),
+        "max_lift": ((n,), np.float64),
+        "final_lift": ((n,), np.float64),
+        "settled_pos": ((n, 3), np.float64),
+        "final_obj_pos": ((n, 3), np.float64),
+        "final_obj_quat": ((n, 4), np.float64),
+        "palm_pose0": ((n, 7), np.float64),
+        "obj_pose0": ((n, 7), np.float64),
+        "steps": ((n,), np.int64),
+        "status": ((n,), np.uint8),
+        "trace_index": ((2,), np.int64),
+        "trace_palm_pose": ((2, 6, 7), np.float64),
+        "trace_obj_pose": ((2, 6, 7), np.float64),
+        "trace_joint_pos": ((2, 6, 17), np.float64),
         "trace_contact": ((2, 6, 2), np.float64),
     }
     assert set(res) == set(expect) | {"status_reason"}
@@ -110,21 +120,32 @@ def test_any_float_dtype_is_accepted(engine):
     np.testing.assert_allclose(res32["settled_pos"], res64["settled_pos"], atol=1e-4)
 
 
-@pytest.mark.parametrize("mutate, exc, needle", [
-    (lambda b: b.update(plans=b["plans"][:, :, :10]), ValueError, "batch['plans']: expected (N, L, 12) with N = 3, got (3, 5, 10)"),
-    (lambda b: b.update(plans=b["plans"][0]), ValueError, "batch['plans']"),
-    (lambda b: b.update(rotation=b["rotation"][:2]), ValueError, "batch['rotation']"),
-    (lambda b: b.update(reset_command=b["reset_command"][:, :6]), ValueError, "batch['reset_command']"),
-    (lambda b: b.update(mass=b["mass"][:1]), ValueError, "batch['mass']"),
-    (lambda b: b.pop("friction"), ValueError, "missing key 'friction'"),
-    (lambda b: b.update(masss=b["mass"]), ValueError, "unknown key 'masss'"),
-    (lambda b: b.update(object_id=b["object_id"].astype(float)), ValueError, "batch['object_id']: expected an integer array"),
-    (lambda b: b.update(object_id=b["object_id"] + 5), ValueError, "object_id[0]"),
-    (lambda b: b.update(lengths=b["lengths"] + 10), ValueError, "batch['lengths'][0]"),
-    (lambda b: b["plans"].__setitem__((1, 2, 4), np.nan), ValueError, "plans[1][2]"),
-    (lambda b: b["scale"].__setitem__(2, -1.0), ValueError, "scale[2]"),
-    (lambda b: b["rotation"].__setitem__((0, 0, 0), 2.0), ValueError, "rotation[0]"),
-])
+@pytest.mark.parametrize(
+    "mutate, exc, needle",
+    [
+        (
+            lambda b: b.update(plans=b["plans"][:, :, :10]),
+            ValueError,
+            "batch['plans']: expected (N, L, 12) with N = 3, got (3, 5, 10)",
+        ),
+        (lambda b: b.update(plans=b["plans"][0]), ValueError, "batch['plans']"),
+        (lambda b: b.update(rotation=b["rotation"][:2]), ValueError, "batch['rotation']"),
+        (lambda b: b.update(reset_command=b["reset_command"][:, :6]), ValueError, "batch['reset_command']"),
+        (lambda b: b.update(mass=b["mass"][:1]), ValueError, "batch['mass']"),
+        (lambda b: b.pop("friction"), ValueError, "missing key 'friction'"),
+        (lambda b: b.update(masss=b["mass"]), ValueError, "unknown key 'masss'"),
+        (
+            lambda b: b.update(object_id=b["object_id"].astype(float)),
+            ValueError,
+            "batch['object_id']: expected an integer array",
+        ),
+        (lambda b: b.update(object_id=b["object_id"] + 5), ValueError, "object_id[0]"),
+        (lambda b: b.update(lengths=b["lengths"] + 10), ValueError, "batch['lengths'][0]"),
+        (lambda b: b["plans"].__setitem__((1, 2, 4), np.nan), ValueError, "plans[1][2]"),
+        (lambda b: b["scale"].__setitem__(2, -1.0), ValueError, "scale[2]"),
+        (lambda b: b["rotation"].__setitem__((0, 0, 0), 2.0), ValueError, "rotation[0]"),
+    ],
+)
 def test_errors_name_the_offending_key(engine, mutate, exc, needle):
     b = {k: v.copy() for k, v in make_batch().as_dict().items()}
     mutate(b)
@@ -162,9 +183,26 @@ def test_config_and_hand_errors():
 
 def test_default_task_config_lists_every_section_and_profiles_differ():
     phys, chal = dexwarp_rs.default_task_config(), dexwarp_rs.default_task_config("challenge")
-    assert set(phys) == {"profile", "timing", "scene", "object", "criteria", "hand", "hand_model", "contact",
-                         "solver", "divergence", "quirks", "early_stop"}
-    assert phys["timing"] == {"physics_dt": 1 / 120, "steps_per_control": 6, "steps_before_object": 2, "warmup_steps": 120}
+    assert set(phys) == {
+        "profile",
+        "timing",
+        "scene",
+        "object",
+        "criteria",
+        "hand",
+        "hand_model",
+        "contact",
+        "solver",
+        "divergence",
+        "quirks",
+        "early_stop",
+    }
+    assert phys["timing"] == {
+        "physics_dt": 1 / 120,
+        "steps_per_control": 6,
+        "steps_before_object": 2,
+        "warmup_steps": 120,
+    }
     assert phys["object"]["default_mass"] == 0.02 and phys["object"]["default_friction"] == 20.0
     assert not phys["quirks"]["friction_first_piece_only"] and chal["quirks"]["friction_first_piece_only"]
     # only the quirks differ; both arm the fingers (rapier needs it, task.rs FINGER_ARMATURE)
@@ -277,5 +315,13 @@ def test_batch_pads_ragged_plans_with_their_last_frame():
     assert batch.plans.shape == (2, 4, 12) and list(batch.lengths) == [2, 4]
     np.testing.assert_array_equal(batch.plans[0, 2:], np.repeat(batch.plans[0, 1:2], 2, axis=0))
     with pytest.raises(ValueError, match=r"batch\['rotation'\]"):
-        engine_mod.Batch(object_id=[0], scale=[1.0], rotation=np.eye(3), reset_command=np.zeros((1, 12)),
-                         plans=[np.zeros((1, 12))], lengths=None, mass=[0.02], friction=[20.0])
+        engine_mod.Batch(
+            object_id=[0],
+            scale=[1.0],
+            rotation=np.eye(3),
+            reset_command=np.zeros((1, 12)),
+            plans=[np.zeros((1, 12))],
+            lengths=None,
+            mass=[0.02],
+            friction=[20.0],
+        )

@@ -28,8 +28,12 @@ HELD_OUT = ("cyl_can_12",)
 
 def test_track_physics():
     cfg = EvalConfig()
-    m, f = track_physics("easy", 5, cfg)
+    m, f = track_physics("easy", 5, cfg, easy=(0.02, 20.0))  # the engine's defaults, unless the config sets them
     assert np.all(m == 0.02) and np.all(f == 20.0)
+    m, f = track_physics("easy", 2, EvalConfig(easy_mass=0.1), easy=(0.02, 20.0))
+    assert np.all(m == 0.1) and np.all(f == 20.0)
+    with pytest.raises(ValueError, match="easy_mass"):
+        track_physics("easy", 2, cfg)
     m, f = track_physics("hard", 4000, cfg)
     assert 0.02 <= m.min() and m.max() <= 0.2 and 1.0 <= f.min() and f.max() <= 20.0
     assert abs(m.mean() - 0.11) < 0.005 and abs(f.mean() - 10.5) < 0.5  # uniform: the midpoints
@@ -43,7 +47,11 @@ def test_track_physics():
 
 def test_summarise_counts_by_object_and_split():
     episodes = [("a", 0), ("a", 1), ("b", 0), ("c", 0)]
-    out = {"success": np.array([1, 0, 1, 1], bool), "held": np.array([1, 1, 0, 1], bool), "diverged": np.array([0, 0, 0, 1], bool)}
+    out = {
+        "success": np.array([1, 0, 1, 1], bool),
+        "held": np.array([1, 1, 0, 1], bool),
+        "diverged": np.array([0, 0, 0, 1], bool),
+    }
     overall, per = summarise(episodes, out, {"a": "train", "b": "held_out"})
     assert overall["episodes"] == 4 and overall["success_rate"] == 0.75 and overall["held_rate"] == 0.75
     assert overall["diverged"] == 1
@@ -60,7 +68,12 @@ def checkpoint(tmp_path_factory):
     from dexwarp_rs.data import objects
 
     enc_cfg = EncoderConfig(num_points=64, point_mlp=(16, 32), decoder_hidden=(32,))
-    model, _ = pretrain(list(objects.builtin(list(OBJECTS)).surface_points), enc_cfg, PretrainConfig(epochs=1, batch_size=2), progress=False)
+    model, _ = pretrain(
+        list(objects.builtin(list(OBJECTS)).surface_points),
+        enc_cfg,
+        PretrainConfig(epochs=1, batch_size=2),
+        progress=False,
+    )
     enc_path = save_encoder(tmp_path_factory.mktemp("enc"), model, {})
     cfg = RunConfig()
     cfg.encoder = enc_cfg
@@ -97,8 +110,30 @@ def _setup(ckpt, zero_actor=False):
 def test_chunking_does_not_change_the_report(checkpoint):
     ckpt, _ = checkpoint
     policy, embed, demo, data, engine, ids, split = _setup(ckpt)
-    big = evaluate(policy, embed, demo, data, engine, ids, EvalConfig(max_trajectories=2, chunk=64), ("easy", "hard"), split, progress=False)
-    small = evaluate(policy, embed, demo, data, engine, ids, EvalConfig(max_trajectories=2, chunk=4), ("easy", "hard"), split, progress=False)
+    big = evaluate(
+        policy,
+        embed,
+        demo,
+        data,
+        engine,
+        ids,
+        EvalConfig(max_trajectories=2, chunk=64),
+        ("easy", "hard"),
+        split,
+        progress=False,
+    )
+    small = evaluate(
+        policy,
+        embed,
+        demo,
+        data,
+        engine,
+        ids,
+        EvalConfig(max_trajectories=2, chunk=4),
+        ("easy", "hard"),
+        split,
+        progress=False,
+    )
     assert big == small
     assert big["easy"]["episodes"] == big["hard"]["episodes"] == 3 * 2
     assert set(big["easy"]["by_split"]) == {"train", "held_out"}
@@ -112,7 +147,9 @@ def test_chunking_does_not_change_the_report(checkpoint):
 def test_zero_policy_equals_the_no_warp_baseline(checkpoint):
     ckpt, _ = checkpoint
     policy, embed, demo, data, engine, ids, split = _setup(ckpt, zero_actor=True)
-    r = evaluate(policy, embed, demo, data, engine, ids, EvalConfig(max_trajectories=2), ("easy",), split, progress=False)
+    r = evaluate(
+        policy, embed, demo, data, engine, ids, EvalConfig(max_trajectories=2), ("easy",), split, progress=False
+    )
     for key in ("success_rate", "held_rate", "episodes"):
         assert r["easy"][key] == r["no_warp_baseline"]["easy"][key]
 
@@ -124,7 +161,23 @@ def test_cli_writes_json_and_csv(checkpoint, tmp_path):
     parser = argparse.ArgumentParser()
     evaluate_mod.register(parser.add_subparsers())
     out_json = tmp_path / "report.json"
-    args = parser.parse_args(["eval", "--checkpoint", path, "--objects", *OBJECTS, *HELD_OUT, "--max-trajectories", "1", "--json", str(out_json), "--out", str(tmp_path / "eval"), "--quiet"])
+    args = parser.parse_args(
+        [
+            "eval",
+            "--checkpoint",
+            path,
+            "--objects",
+            *OBJECTS,
+            *HELD_OUT,
+            "--max-trajectories",
+            "1",
+            "--json",
+            str(out_json),
+            "--out",
+            str(tmp_path / "eval"),
+            "--quiet",
+        ]
+    )
     assert args.func(args) == 0
     report = json.loads(out_json.read_text())
     assert set(report) >= {"easy", "hard", "no_warp_baseline", "per_object"}
@@ -156,7 +209,7 @@ def _check_chart(png: Path, report: dict) -> None:
     groups = ax.containers  # one BarContainer per (track, policy) series, one bar per object in each
     tracks = [t for t in ("easy", "hard") if t in report]
     assert len(groups) == 2 * len(tracks) and all(len(g) == len(names) for g in groups)
-    for i, name in enumerate(names):  # object i's bars sit together around y = i, apart from the other groups
+    for i in range(len(names)):  # object i's bars sit together around y = i, apart from the other groups
         centres = [g[i].get_y() + g[i].get_height() / 2 for g in groups]
         assert max(abs(c - i) for c in centres) < 0.5
     labels = [g.get_label() for g in groups]
@@ -165,7 +218,9 @@ def _check_chart(png: Path, report: dict) -> None:
         baseline = groups[labels.index(f"{track}: no-warp baseline")]
         for i, name in enumerate(names):
             assert policy[i].get_width() == pytest.approx(report["per_object"][name][track]["success_rate"])
-            assert baseline[i].get_width() == pytest.approx(report["per_object"][name]["no_warp_baseline"][track]["success_rate"])
+            assert baseline[i].get_width() == pytest.approx(
+                report["per_object"][name]["no_warp_baseline"][track]["success_rate"]
+            )
 
 
 def test_success_chart_rejects_a_report_without_objects():
@@ -180,7 +235,24 @@ def _eval(path, out: Path, *extra: str) -> dict:
 
     parser = argparse.ArgumentParser()
     evaluate_mod.register(parser.add_subparsers())
-    args = parser.parse_args(["eval", "--checkpoint", str(path), "--objects", *OBJECTS, *HELD_OUT, "--max-trajectories", "1", "--track", "easy", "--out", str(out), "--quiet", *extra])
+    args = parser.parse_args(
+        [
+            "eval",
+            "--checkpoint",
+            str(path),
+            "--objects",
+            *OBJECTS,
+            *HELD_OUT,
+            "--max-trajectories",
+            "1",
+            "--track",
+            "easy",
+            "--out",
+            str(out),
+            "--quiet",
+            *extra,
+        ]
+    )
     assert args.func(args) == 0
     return json.loads((out / "eval.json").read_text())
 
@@ -194,7 +266,9 @@ def test_report_is_portable(checkpoint, tmp_path, monkeypatch):
     monkeypatch.setenv("DEXWARP_DATA", str(data))
     monkeypatch.chdir(tmp_path)
     # --hand: the checkpoint's own hand may be the official one, which this data folder lacks
-    report = _eval(Path("data") / "run" / CHECKPOINT_FILE, data / "run" / "eval", "--hand", str(paths.builtin_hand_urdf()))
+    report = _eval(
+        Path("data") / "run" / CHECKPOINT_FILE, data / "run" / "eval", "--hand", str(paths.builtin_hand_urdf())
+    )
     assert absolute_paths(report, (str(tmp_path), str(paths.repo_root()), str(Path.home()))) == []
     assert report["checkpoint"] == f"$DEXWARP_DATA/run/{CHECKPOINT_FILE}"
     assert report["data"] == {"meshdata": "assets/objects/meshdata", "trajectories": "assets/objects/episodes"}
@@ -252,7 +326,25 @@ def test_exported_model_evaluates_like_its_checkpoint_and_cannot_be_resumed(chec
     reports = []
     for ck, name in ((path, "ckpt"), (str(model), "model")):
         out = tmp_path / f"{name}.json"
-        args = parser.parse_args(["eval", "--checkpoint", ck, "--objects", *OBJECTS, *HELD_OUT, "--max-trajectories", "1", "--track", "easy", "--json", str(out), "--out", str(tmp_path / f"eval_{name}"), "--quiet"])
+        args = parser.parse_args(
+            [
+                "eval",
+                "--checkpoint",
+                ck,
+                "--objects",
+                *OBJECTS,
+                *HELD_OUT,
+                "--max-trajectories",
+                "1",
+                "--track",
+                "easy",
+                "--json",
+                str(out),
+                "--out",
+                str(tmp_path / f"eval_{name}"),
+                "--quiet",
+            ]
+        )
         assert args.func(args) == 0
         reports.append(json.loads(out.read_text()))
     for key in ("easy", "no_warp_baseline", "per_object"):

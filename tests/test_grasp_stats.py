@@ -65,8 +65,13 @@ def test_reproduces_isaac_physx_section_4_figures():
     assert round(stats["late_slip_share"], 2) == 0.21
     assert round(stats["in_contact_gap_34_rad"], 2) == 0.13
     assert [round(x, 2) for x in stats["in_contact_gap_34_rad_p10_p90"]] == [0.08, 0.23]
-    assert [round(stats["finger_gap_held_rad"][str(f)], 3) for f in (35, 40, 50, 60, 69)] == \
-        [0.056, 0.038, 0.031, 0.029, 0.023]
+    assert [round(stats["finger_gap_held_rad"][str(f)], 3) for f in (35, 40, 50, 60, 69)] == [
+        0.056,
+        0.038,
+        0.031,
+        0.029,
+        0.023,
+    ]
     assert round(stats["rotation_34_69_deg"], 1) == 18.3
     assert round(stats["rel_z_34_40_mm"], 1) == -3.8
     assert round(stats["closing_rise_0_34_mm"], 1) == 1.7
@@ -85,7 +90,8 @@ def test_reproduces_isaac_physx_section_4_figures():
     hand_r = Rotation.from_euler("XYZ", q[..., 3:6].reshape(-1, 3).astype(float)).as_matrix().reshape(280, 70, 3, 3)
     p_h = np.einsum("ntji,ntj->nti", hand_r, p - (q[..., 0:3] + [0, 0, 0.6]))
     assert stats["slip_in_hand_34_40_mm"] == pytest.approx(
-        1e3 * np.median(np.linalg.norm(p_h[:, 40] - p_h[:, 34], axis=-1)[held]), rel=1e-5)
+        1e3 * np.median(np.linalg.norm(p_h[:, 40] - p_h[:, 34], axis=-1)[held]), rel=1e-5
+    )
     late_3d = np.linalg.norm(p_h[:, 69] - p_h[:, 40], axis=-1) >= 0.02
     assert stats["late_slip_share_3d"] == pytest.approx(late_3d.mean())
 
@@ -122,8 +128,10 @@ def test_object_moving_rigidly_with_a_turning_hand_has_no_in_hand_rotation_or_sl
     offset = np.array([0.02, 0.0, 0.09])
     turn = Rotation.from_rotvec([0.0, 0.0, np.radians(40.0)]).as_matrix()
     lift = np.array([0.0, 0.0, 0.3])
-    for t, (p, r) in enumerate([(np.array([0.0, 0.0, 0.7]), np.eye(3))] * gs.SETTLE_FRAME
-                               + [(np.array([0.0, 0.0, 0.7]) + lift, turn)] * (gs.FRAMES - gs.SETTLE_FRAME)):
+    for t, (p, r) in enumerate(
+        [(np.array([0.0, 0.0, 0.7]), np.eye(3))] * gs.SETTLE_FRAME
+        + [(np.array([0.0, 0.0, 0.7]) + lift, turn)] * (gs.FRAMES - gs.SETTLE_FRAME)
+    ):
         set_hand(s, t, p, r)
         set_object(s, t, p + r @ offset, r)
     ep = gs.per_episode(s)
@@ -136,9 +144,9 @@ def test_object_moving_rigidly_with_a_turning_hand_has_no_in_hand_rotation_or_sl
 
 def test_late_slip_and_held_thresholds():
     s = static_states(3)
-    s["obj_pos"][0, gs.END_FRAME:, 2] -= 0.019  # below the 2 cm late slip
-    s["obj_pos"][1, gs.END_FRAME:, 2] -= 0.021  # late slip, still held
-    s["obj_pos"][2, gs.END_FRAME:, 2] -= 0.25  # fell more than 20 cm behind the hand: not held
+    s["obj_pos"][0, gs.END_FRAME :, 2] -= 0.019  # below the 2 cm late slip
+    s["obj_pos"][1, gs.END_FRAME :, 2] -= 0.021  # late slip, still held
+    s["obj_pos"][2, gs.END_FRAME :, 2] -= 0.25  # fell more than 20 cm behind the hand: not held
     ep = gs.per_episode(s)
     assert ep["held"].tolist() == [True, True, False]
     stats = gs.summarize(ep)
@@ -217,8 +225,9 @@ def test_euler_matrix_is_intrinsic_xyz(angles):
     q = Rotation.from_euler("XYZ", angles).as_quat()
     assert np.allclose(gs.quat_xyzw_to_matrix(q), expected, atol=1e-12)
     # the same kernel as the native one, which differs only in rejecting NaN
-    assert np.allclose(gs.euler_xyz_to_matrix(np.asarray([angles])), _native.euler_xyz_to_matrix(np.asarray([angles])),
-                       atol=1e-12)
+    assert np.allclose(
+        gs.euler_xyz_to_matrix(np.asarray([angles])), _native.euler_xyz_to_matrix(np.asarray([angles])), atol=1e-12
+    )
 
 
 def test_euler_matrix_passes_the_nan_rows_of_unreached_frames_through():
@@ -231,8 +240,9 @@ def test_euler_matrix_passes_the_nan_rows_of_unreached_frames_through():
 def test_missing_or_misshapen_arrays_name_the_file_and_field(tmp_path):
     s = static_states(2)
     bad = tmp_path / "no_quat.npz"
-    np.savez(bad, object=np.array(["a", "b"]), traj_index=np.array([0, 1]),
-             **{k: v for k, v in s.items() if k != "obj_quat"})
+    np.savez(
+        bad, object=np.array(["a", "b"]), traj_index=np.array([0, 1]), **{k: v for k, v in s.items() if k != "obj_quat"}
+    )
     with pytest.raises(ValueError, match=r"no_quat\.npz.*'obj_quat'"):
         gs.load_states(bad)
     s2 = dict(s, target=s["target"][:, :, :11])
@@ -309,18 +319,65 @@ def test_palm_normal_z():
 
 TOY_HAND = {
     "root_pos": [0.0, 0.0, 0.6],
-    "links": [{"name": "root", "colliders": []}, {"name": "palm", "colliders": []},
-              {"name": "thumb_tip", "colliders": [{"type": "hull", "pos": [0, 0, 0], "quat_xyzw": [0, 0, 0, 1],
-                                                   "points": [[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]]}]},
-              {"name": "index_tip", "colliders": [{"type": "box", "pos": [0, 0, 0.05], "quat_xyzw": [0, 0, 0, 1],
-                                                   "half_extents": [0.005, 0.005, 0.005]}]}],
-    "joints": [{"name": "x", "kind": "prismatic", "parent": 0, "child": 1, "pos": [0, 0, 0],
-                "quat_xyzw": [0, 0, 0, 1], "axis": [1, 0, 0], "lower": -5, "upper": 5, "command": {"action": 0}},
-               {"name": "thumb", "kind": "revolute", "parent": 1, "child": 2, "pos": [0, 0.1, 0],
-                "quat_xyzw": [0, 0, 0, 1], "axis": [0, 0, 1], "lower": 0, "upper": 1, "command": {"action": 6}},
-               {"name": "index", "kind": "revolute", "parent": 1, "child": 3, "pos": [0, -0.1, 0],
-                "quat_xyzw": [0, 0, 0, 1], "axis": [1, 0, 0], "lower": 0, "upper": 2,
-                "command": {"coupled": 1, "ratio": 2.0}}],
+    "links": [
+        {"name": "root", "colliders": []},
+        {"name": "palm", "colliders": []},
+        {
+            "name": "thumb_tip",
+            "colliders": [
+                {
+                    "type": "hull",
+                    "pos": [0, 0, 0],
+                    "quat_xyzw": [0, 0, 0, 1],
+                    "points": [[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]],
+                }
+            ],
+        },
+        {
+            "name": "index_tip",
+            "colliders": [
+                {"type": "box", "pos": [0, 0, 0.05], "quat_xyzw": [0, 0, 0, 1], "half_extents": [0.005, 0.005, 0.005]}
+            ],
+        },
+    ],
+    "joints": [
+        {
+            "name": "x",
+            "kind": "prismatic",
+            "parent": 0,
+            "child": 1,
+            "pos": [0, 0, 0],
+            "quat_xyzw": [0, 0, 0, 1],
+            "axis": [1, 0, 0],
+            "lower": -5,
+            "upper": 5,
+            "command": {"action": 0},
+        },
+        {
+            "name": "thumb",
+            "kind": "revolute",
+            "parent": 1,
+            "child": 2,
+            "pos": [0, 0.1, 0],
+            "quat_xyzw": [0, 0, 0, 1],
+            "axis": [0, 0, 1],
+            "lower": 0,
+            "upper": 1,
+            "command": {"action": 6},
+        },
+        {
+            "name": "index",
+            "kind": "revolute",
+            "parent": 1,
+            "child": 3,
+            "pos": [0, -0.1, 0],
+            "quat_xyzw": [0, 0, 0, 1],
+            "axis": [1, 0, 0],
+            "lower": 0,
+            "upper": 2,
+            "command": {"coupled": 1, "ratio": 2.0},
+        },
+    ],
 }
 
 
@@ -362,11 +419,11 @@ def test_commanded_contacts_find_the_pieces_the_links_enter():
     c = gs.commanded_contacts(TOY_HAND, toy_commands(1.0), 0.0, planes, 1.0, at, np.eye(3))
     assert c["n_fingers"] == 0 and not c["thumb"] and not c["inside_before"]
     # the object turned half a turn about z swaps the pieces
-    c = gs.commanded_contacts(TOY_HAND, toy_commands(0.0), 0.0, planes, 1.0, at,
-                              Rotation.from_rotvec([0, 0, math.pi]).as_matrix())
+    c = gs.commanded_contacts(
+        TOY_HAND, toy_commands(0.0), 0.0, planes, 1.0, at, Rotation.from_rotvec([0, 0, math.pi]).as_matrix()
+    )
     assert c["fingers"]["thumb"] is None and c["fingers"]["index"] is None  # the cubes now sit at the wrong z/y
-    masks = gs.subset_masks([c, gs.commanded_contacts(TOY_HAND, toy_commands(0.0), 0.0, planes, 1.0, at,
-                                                      np.eye(3))])
+    masks = gs.subset_masks([c, gs.commanded_contacts(TOY_HAND, toy_commands(0.0), 0.0, planes, 1.0, at, np.eye(3))])
     assert masks["at_most_2_fingers"].tolist() == [True, True]
     assert masks["no_thumb"].tolist() == [True, False]
     assert masks["no_finger_on_piece0"].tolist() == [True, False]
@@ -376,9 +433,9 @@ def test_commanded_contacts_find_the_pieces_the_links_enter():
 def test_contacts_only_count_up_to_the_grasp_frame():
     pieces = [cube(0.02) + [0.5, 0.1, 0]]
     c_ = toy_commands(0.0)
-    c_[gs.GRASP_FRAME_COMMANDED + 1:, 0] = 0.5  # reaches the piece only after the grasp frame
+    c_[gs.GRASP_FRAME_COMMANDED + 1 :, 0] = 0.5  # reaches the piece only after the grasp frame
     c = gs.commanded_contacts(TOY_HAND, c_, 0.0, gs.piece_planes(pieces), 1.0, np.array([0, 0, 0.6]), np.eye(3))
     assert c["n_fingers"] == 0
-    c_[gs.PRE_CLOSURE_FRAME:, 0] = 0.5  # from frame 25 on: touching, but not before the closure
+    c_[gs.PRE_CLOSURE_FRAME :, 0] = 0.5  # from frame 25 on: touching, but not before the closure
     c = gs.commanded_contacts(TOY_HAND, c_, 0.0, gs.piece_planes(pieces), 1.0, np.array([0, 0, 0.6]), np.eye(3))
     assert c["thumb"] and not c["inside_before"]

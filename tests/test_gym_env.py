@@ -60,10 +60,18 @@ def test_single_env_passes_gymnasium_checker(single):
         warnings.simplefilter("always")
         check_env(single, skip_render_check=True)  # no render modes
     # the only warnings allowed: the observation's positions and embedding are unbounded (they are)
-    unexpected = [str(w.message) for w in caught if "Box observation space" not in str(w.message) or "infinity" not in str(w.message)]
+    unexpected = [
+        str(w.message)
+        for w in caught
+        if "Box observation space" not in str(w.message) or "infinity" not in str(w.message)
+    ]
     assert unexpected == []
     obs, info = single.reset(seed=0)
-    assert obs.shape == (POSE_OBS_DIM + single.task.setup.encoder.latent_dim,) and obs.dtype == np.float64 and obs in single.observation_space
+    assert (
+        obs.shape == (POSE_OBS_DIM + single.task.setup.encoder.latent_dim,)
+        and obs.dtype == np.float64
+        and obs in single.observation_space
+    )
     assert info["object"] in OBJECTS
     final, reward, terminated, truncated, info = single.step(np.zeros(12))
     np.testing.assert_array_equal(final, obs)  # the episode's one observation
@@ -149,7 +157,9 @@ def test_same_step_autoreset_and_the_training_code_path(venv):
     setup = venv.task.setup
     observed = episodes.observe(setup.engine, setup.data, setup.object_ids, episodes0, 0.02, 20.0)
     np.testing.assert_allclose(obs0[:, :POSE_OBS_DIM], observed.pose, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(obs0[:, POSE_OBS_DIM:], EmbeddingCache(setup.encoder, setup.data)(episodes0).double().numpy())
+    np.testing.assert_array_equal(
+        obs0[:, POSE_OBS_DIM:], EmbeddingCache(setup.encoder, setup.data)(episodes0).double().numpy()
+    )
     result = episodes.replay(setup.engine, setup.demo, observed, actions)
     np.testing.assert_array_equal(episodes.episode_reward(result, "success_and_held"), reward)
     np.testing.assert_array_equal(np.asarray(result["max_lift"]), final["max_lift"])
@@ -159,7 +169,10 @@ def test_schedule_sampling_is_dexwarp_trains_episode_list():
     cfg = small_config()
     env = gym_env.WarpVectorEnv(None, cfg, sampling="schedule")  # None: train's batch, 2 objects × 1 env
     counts = {n: env.task.setup.data.trajectory_count(n) for n in OBJECTS}
-    expected = lambda it: episodes.episode_schedule(OBJECTS, counts, it, 1, cfg.train.rotate_every, cfg.train.trajectory_pool)  # noqa: E731
+
+    def expected(it):
+        return episodes.episode_schedule(OBJECTS, counts, it, 1, cfg.train.rotate_every, cfg.train.trajectory_pool)
+
     _, info = env.reset(seed=0)
     assert env.num_envs == 2 and list(zip(info["object"], info["trajectory"].tolist())) == expected(0)
     _, _, _, _, info = env.step(np.zeros((2, 12)))
@@ -199,7 +212,12 @@ def test_bad_input_names_the_field(venv):
         venv.reset(options={"bogus": 1})
     with pytest.raises(ValueError, match="seed: expected None, an int or 3 ints"):
         venv.reset(seed=[1, 2])
-    for kwargs, field in (({"num_envs": 0}, "num_envs"), ({"sampling": "random"}, "sampling"), ({"split": "test"}, "split"), ({"physics": "moon"}, "physics")):
+    for kwargs, field in (
+        ({"num_envs": 0}, "num_envs"),
+        ({"sampling": "random"}, "sampling"),
+        ({"split": "test"}, "split"),
+        ({"physics": "moon"}, "physics"),
+    ):
         with pytest.raises(ValueError, match=field):
             gym_env.WarpVectorEnv(config=small_config(), **{"num_envs": 2, **kwargs})
 

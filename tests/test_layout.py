@@ -20,13 +20,31 @@ PACKAGE_DIR = Path(dexwarp_rs.__file__).resolve().parent
 
 # Floors, bottom up: a module may import from its own floor or below. fidelity and learn share floor 2 and
 # do not import each other. The root package (which re-exports _native) and _native are below everything.
-FLOORS = {"_native": -1, "": -1, "core": 0, "data": 1, "fidelity": 2, "learn": 2, "cli": 3}
+# The top floor is the command: cli and the command modules that join fidelity and learn (render_cmd, the
+# `dexwarp render` command, and render_policy, its --checkpoint half).
+FLOORS = {
+    "_native": -1,
+    "": -1,
+    "core": 0,
+    "data": 1,
+    "fidelity": 2,
+    "learn": 2,
+    "cli": 3,
+    "render_cmd": 3,
+    "render_policy": 3,
+}
 SIBLINGS_APART = {("fidelity", "learn"), ("learn", "fidelity")}
 
 # Heavy third-party modules and the only subpackages (or modules) that may import them at module level;
 # everywhere else they are imported inside the functions that need them.
-HEAVY = {"torch": ("learn",), "gymnasium": ("learn.gym_env",), "mujoco": ("fidelity",), "matplotlib": (),
-         "trimesh": (), "coacd": ()}
+HEAVY = {
+    "torch": ("learn",),
+    "gymnasium": ("learn.gym_env",),
+    "mujoco": ("fidelity",),
+    "matplotlib": (),
+    "trimesh": (),
+    "coacd": (),
+}
 # What `import dexwarp_rs` and the numpy floors must not pull in.
 FORBIDDEN_LIGHT = ("torch", "mujoco", "matplotlib", "gymnasium", "trimesh", "coacd")
 
@@ -147,7 +165,7 @@ def test_there_is_no_import_cycle():
         stack.append(m)
         for n in sorted(graph[m]):
             if state.get(n) == 1:
-                cycle = stack[stack.index(n):] + [n]
+                cycle = stack[stack.index(n) :] + [n]
                 pytest.fail("import cycle: " + " → ".join(cycle))
             if n not in state:
                 visit(n)
@@ -164,19 +182,27 @@ def test_heavy_dependencies_are_imported_only_where_they_belong():
     for module, name, line in _third_party_imports():
         if name not in HEAVY:
             continue
-        rel = module[len(PACKAGE) + 1:]
+        rel = module[len(PACKAGE) + 1 :]
         if not any(rel == allowed or rel.startswith(allowed + ".") for allowed in HEAVY[name]):
             bad.append(f"{module}:{line} imports {name} at module level")
     assert not bad, "\n".join(bad)
 
 
 def test_the_light_floors_do_not_import_heavy_dependencies():
-    light = [PACKAGE, f"{PACKAGE}.cli", f"{PACKAGE}.fidelity", f"{PACKAGE}.learn", f"{PACKAGE}.fidelity.replay",
-             f"{PACKAGE}.fidelity.grasp_stats"]
+    light = [
+        PACKAGE,
+        f"{PACKAGE}.cli",
+        f"{PACKAGE}.fidelity",
+        f"{PACKAGE}.learn",
+        f"{PACKAGE}.fidelity.replay",
+        f"{PACKAGE}.fidelity.grasp_stats",
+    ]
     light += [m for m in MODULES if _group(m) in ("core", "data")]
-    code = (f"import importlib, json, sys\nfor m in {light!r}: importlib.import_module(m)\n"
-            "import dexwarp_rs.cli\ndexwarp_rs.cli.build_parser()\n"
-            f"print(json.dumps([m for m in {list(FORBIDDEN_LIGHT)!r} if m in sys.modules]))")
+    code = (
+        f"import importlib, json, sys\nfor m in {light!r}: importlib.import_module(m)\n"
+        "import dexwarp_rs.cli\ndexwarp_rs.cli.build_parser()\n"
+        f"print(json.dumps([m for m in {list(FORBIDDEN_LIGHT)!r} if m in sys.modules]))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert json.loads(out.strip().splitlines()[-1]) == []
 

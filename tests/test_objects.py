@@ -144,7 +144,8 @@ def test_load_mesh_file_reads_common_formats(tmp_path):
         mesh.export(path)
         surface = objects.load_mesh_file(path)
         assert np.allclose(surface.vertices.min(axis=0), [0, 0, 0]) and np.allclose(
-            surface.vertices.max(axis=0), [0.1, 0.1, 0.04]), ext
+            surface.vertices.max(axis=0), [0.1, 0.1, 0.04]
+        ), ext
         assert trimesh.Trimesh(surface.vertices, surface.faces).volume == pytest.approx(mesh.volume, rel=1e-6)
     bad = tmp_path / "bad.stl"
     bad.write_bytes(b"solid nothing\nendsolid\n")

@@ -22,7 +22,9 @@ def _assert_orthogonal(w: torch.Tensor, gain: float):
     w = w.detach().double()
     rows, cols = w.shape
     gram = w @ w.T if rows <= cols else w.T @ w  # the smaller side is exactly orthonormal × gain
-    assert torch.allclose(gram, gain**2 * torch.eye(min(rows, cols), dtype=torch.float64), atol=1e-5 * max(gain**2, 1e-4))
+    assert torch.allclose(
+        gram, gain**2 * torch.eye(min(rows, cols), dtype=torch.float64), atol=1e-5 * max(gain**2, 1e-4)
+    )
 
 
 def test_default_architecture_and_init():

@@ -31,16 +31,18 @@ def graspm3_root():
 
 
 def fake_labels(entries: dict[tuple[str, int], str]) -> graspm3.ReplayLabels:
-    return graspm3.ReplayLabels({}, tuple(graspm3.ReplayLabel(o, b, lbl, None, None, None, None, None)
-                                       for (o, b), lbl in entries.items()))
+    return graspm3.ReplayLabels(
+        {}, tuple(graspm3.ReplayLabel(o, b, lbl, None, None, None, None, None) for (o, b), lbl in entries.items())
+    )
 
 
 def fake_set(names: list[str], traj: list[int], length: int = 3) -> replay.ReplaySet:
     n = len(names)
     seqs = np.zeros((n, length + 1, 12))
     seqs[:, :, 0] = np.arange(n)[:, None]  # tells the episodes apart
-    batch = engine_mod.Batch.replay(np.zeros(n, dtype=np.int64), seqs, np.ones(n), np.tile(np.eye(3), (n, 1, 1)),
-                                    0.02, 20.0)
+    batch = engine_mod.Batch.replay(
+        np.zeros(n, dtype=np.int64), seqs, np.ones(n), np.tile(np.eye(3), (n, 1, 1)), 0.02, 20.0
+    )
     return replay.ReplaySet(names, np.array(traj), batch, np.linspace(0, 1, n))
 
 
@@ -72,8 +74,16 @@ def test_layout_and_targets_are_read_from_the_engine_config():
 def test_stride_takes_every_nth_labelled_episode():
     names = ["a"] * 5 + ["b"] * 5
     rs = fake_set(names, list(range(5)) * 2)
-    labels = fake_labels({("a", 0): "success", ("a", 2): "failure", ("a", 3): "unknown", ("b", 1): "failure",
-                          ("b", 2): "success", ("b", 4): "failure"})
+    labels = fake_labels(
+        {
+            ("a", 0): "success",
+            ("a", 2): "failure",
+            ("a", 3): "unknown",
+            ("b", 1): "failure",
+            ("b", 2): "success",
+            ("b", 4): "failure",
+        }
+    )
     sub = replay.select_episodes(rs, labels, 2)
     # labelled in order: a0, a2, b1, b2, b4 → every 2nd: a0, b1, b4
     assert list(zip(sub.names, sub.traj_index.tolist())) == [("a", 0), ("b", 1), ("b", 4)]
@@ -98,11 +108,30 @@ def test_half_selects_from_the_whole_folder():
 
 
 def test_cli_parses_the_new_options():
-    args = cli.build_parser("replay").parse_args(["replay", "--half", "B", "--half-seed", "3", "--stride", "3",
-                                          "--save-states", "s.npz", "--isaac-states", "i.npz",
-                                          "--no-failure-features"])
-    assert (args.half, args.half_seed, args.stride, args.save_states, args.isaac_states, args.no_failure_features) \
-        == ("B", 3, 3, "s.npz", "i.npz", True)
+    args = cli.build_parser("replay").parse_args(
+        [
+            "replay",
+            "--half",
+            "B",
+            "--half-seed",
+            "3",
+            "--stride",
+            "3",
+            "--save-states",
+            "s.npz",
+            "--isaac-states",
+            "i.npz",
+            "--no-failure-features",
+        ]
+    )
+    assert (args.half, args.half_seed, args.stride, args.save_states, args.isaac_states, args.no_failure_features) == (
+        "B",
+        3,
+        3,
+        "s.npz",
+        "i.npz",
+        True,
+    )
 
 
 # --- label report ------------------------------------------------------------------------------------------------
@@ -160,8 +189,16 @@ def test_hand_fk_matches_the_engine_palm_trace():
     plan = np.tile(reset, (4, 1))
     plan[:, 3:6] += rng.normal(0, 0.3, (4, 3))  # the wrist turns
     plan[:, 6:] = rng.uniform(0, 0.5, (4, 6))
-    batch = engine_mod.Batch(object_id=[oid], scale=[0.08], rotation=np.eye(3)[None], reset_command=reset[None],
-                             plans=plan[None], lengths=[4], mass=[0.02], friction=[20.0])
+    batch = engine_mod.Batch(
+        object_id=[oid],
+        scale=[0.08],
+        rotation=np.eye(3)[None],
+        reset_command=reset[None],
+        plans=plan[None],
+        lengths=[4],
+        mass=[0.02],
+        friction=[20.0],
+    )
     res = eng.rollout(batch.as_dict(), record=np.ones(1, dtype=bool))
     hand = eng.describe_hand()
     pos, rot = grasp_stats.hand_fk(hand, res["trace_joint_pos"][0])
@@ -209,9 +246,26 @@ def test_replay_saves_states_in_isaacs_layout_and_reports_the_comparison(tmp_pat
     g3 = graspm3_root()
     isaac_path = g3 / "isaac_success_states.npz"
     states_path, json_path = tmp_path / "states.npz", tmp_path / "r.json"
-    rc = cli.main(["replay", "--profile", "challenge", "--objects", E2E_OBJECT, "--max-per-object", "4",
-                   "--labels", str(g3 / "isaac_replay_labels.json"), "--traces", str(g3 / "isaac_success_traces.json"),
-                   "--save-states", str(states_path), "--json", str(json_path), "--no-progress"])
+    rc = cli.main(
+        [
+            "replay",
+            "--profile",
+            "challenge",
+            "--objects",
+            E2E_OBJECT,
+            "--max-per-object",
+            "4",
+            "--labels",
+            str(g3 / "isaac_replay_labels.json"),
+            "--traces",
+            str(g3 / "isaac_success_traces.json"),
+            "--save-states",
+            str(states_path),
+            "--json",
+            str(json_path),
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     report = json.loads(json_path.read_text())
     ours = grasp_stats.load_states(states_path)
@@ -219,8 +273,16 @@ def test_replay_saves_states_in_isaacs_layout_and_reports_the_comparison(tmp_pat
     n = len(report["episodes"])
     assert n == 4 and ours["dof_pos"].shape == (4, 70, 17) and ours["target"].shape == (4, 70, 12)
     assert ours["obj_pos"].shape == (4, 70, 3) and ours["obj_quat"].shape == (4, 70, 4)
-    for key in ("dof_names", "target_names", "target_dof", "coupled_dof", "coupled_src_dof", "dof_lower",
-                "dof_upper", "hand_root_pos"):
+    for key in (
+        "dof_names",
+        "target_names",
+        "target_dof",
+        "coupled_dof",
+        "coupled_src_dof",
+        "dof_lower",
+        "dof_upper",
+        "hand_root_pos",
+    ):
         assert np.array_equal(ours[key], isaac[key]), key
     assert ours["coupled_ratio"] == pytest.approx(isaac["coupled_ratio"])
     assert float(ours["wrist_z_offset"]) == pytest.approx(float(isaac["wrist_z_offset"]))
@@ -266,8 +328,11 @@ def test_first_piece_share_reproduces_the_documented_isaac_correlates():
     labels = graspm3.load_labels(g3 / "isaac_replay_labels.json")
     names = graspm3.list_objects(g3 / "trajectories")
     shares = {n: replay.piece0_area_share(graspm3.load_meshdata(g3 / "meshdata", n).pieces) for n in names}
-    ep = [(r.object, r.traj_index, r.label) for r in labels.records if r.label in ("success", "failure")
-          and r.object in shares]
+    ep = [
+        (r.object, r.traj_index, r.label)
+        for r in labels.records
+        if r.label in ("success", "failure") and r.object in shares
+    ]
     rs = fake_set([o for o, _, _ in ep], [b for _, b, _ in ep])
     res = {"success": np.zeros(len(ep), dtype=bool), "final_lift": np.zeros(len(ep)), "max_lift": np.zeros(len(ep))}
     rep = replay.label_report(rs, res, labels, shares)

@@ -47,7 +47,7 @@ def _files(root: Path, name: str) -> dict[str, bytes]:
 # the values, far below any physical meaning), OBJ vertices to one unit of their last written digit (a value
 # one ulp from a rounding boundary may round either way), everything else byte for byte.
 EPISODE_ATOL = 1e-12
-OBJ_ATOL = 1.01 * 10.0 ** -shapes.OBJ_DECIMALS
+OBJ_ATOL = 1.01 * 10.0**-shapes.OBJ_DECIMALS
 
 
 def _npz_arrays(blob: bytes, rel: str) -> dict[str, np.ndarray]:
@@ -125,8 +125,8 @@ def test_content_comparison_tolerates_last_bits_only(assets):
     def nudged(dx: float) -> bytes:
         return text.replace(first, f"v {x + dx:.{shapes.OBJ_DECIMALS}f} " + " ".join(first.split()[2:]), 1).encode()
 
-    assert same_content(obj, nudged(10.0 ** -shapes.OBJ_DECIMALS), text.encode()) is None
-    assert "a vertex moved" in same_content(obj, nudged(5 * 10.0 ** -shapes.OBJ_DECIMALS), text.encode())
+    assert same_content(obj, nudged(10.0**-shapes.OBJ_DECIMALS), text.encode()) is None
+    assert "a vertex moved" in same_content(obj, nudged(5 * 10.0**-shapes.OBJ_DECIMALS), text.encode())
     assert "differs" in same_content("meshdata/bottle/coacd/coacd_1.urdf", b"<robot/>", text.encode())
 
 
@@ -204,8 +204,7 @@ def _inside_any(pieces, points: np.ndarray) -> np.ndarray:
 
 def test_the_mug_is_hollow_and_has_a_handle(assets, builtin):
     p = shapes.shape_spec("mug").params
-    ro, height, wall, bottom, rho = (p["outer_diameter"] / 2, p["height"], p["wall"], p["bottom"],
-                                     p["handle_radius"])
+    ro, height, wall, bottom, rho = (p["outer_diameter"] / 2, p["height"], p["wall"], p["bottom"], p["handle_radius"])
     ri = ro - wall
     surface = graspm3.load_meshdata(assets / "meshdata", "mug").surface
     scale = shapes.load_builtin_episodes("mug").obj_scale[0]
@@ -252,7 +251,8 @@ def test_sizes_counts_and_file_budget(assets):
 def test_the_bottle_has_its_documented_size(assets):
     surface = graspm3.load_meshdata(assets / "meshdata", "bottle").surface
     extent = (surface.vertices.max(axis=0) - surface.vertices.min(axis=0)) * shapes.load_builtin_episodes(
-        "bottle").obj_scale[0]
+        "bottle"
+    ).obj_scale[0]
     p = shapes.shape_spec("bottle").params
     height = p["body_height"] + p["shoulder_height"] + p["neck_height"] + p["cap_height"]
     assert extent[2] == pytest.approx(height, abs=1e-5)

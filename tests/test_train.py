@@ -55,7 +55,9 @@ def test_held_out_split_is_seeded_by_object():
 
 
 def test_demo_hand_is_found_on_another_machine():
-    assert Path(paths.locate_hand("built-in hand (/elsewhere/assets/hand/o6_builtin.urdf)")) == paths.builtin_hand_urdf()
+    assert (
+        Path(paths.locate_hand("built-in hand (/elsewhere/assets/hand/o6_builtin.urdf)")) == paths.builtin_hand_urdf()
+    )
     # a file that exists is used as named
     assert Path(paths.locate_hand(f"user URDF ({paths.builtin_hand_urdf()})")) == paths.builtin_hand_urdf()
     assert paths.locate_hand("user URDF (/elsewhere/my_hand.urdf)") is None  # a user's file that is gone: no guess
@@ -233,7 +235,9 @@ def test_checkpoint_is_portable_and_resumes_on_another_machine(encoder_path, tmp
     shutil.copy(encoder_path[2], machine_a / "data" / "demo.json")
     monkeypatch.setenv("DEXWARP_DATA", str(machine_a / "data"))
     monkeypatch.chdir(machine_a)  # relative config paths: the config records what the user typed
-    cfg = tiny_config(Path("run"), (Path("data/encoder/pointnet_encoder.pt"), encoder_path[1], Path("data/demo.json")), 1)
+    cfg = tiny_config(
+        Path("run"), (Path("data/encoder/pointnet_encoder.pt"), encoder_path[1], Path("data/demo.json")), 1
+    )
     trainer = Trainer(cfg, progress=False)
     trainer.run()
     ckpt = load_checkpoint(Path("run") / CHECKPOINT_FILE)
@@ -306,6 +310,23 @@ def test_cli_config_rules(full_run):
     args = parser.parse_args(["train", "--iterations", "0"])
     with pytest.raises(ValueError, match="train.iterations must be a positive integer"):
         _cli_config(args, None)
+
+
+def test_resumed_metrics_keep_exactly_the_checkpointed_rows(tmp_path):
+    """A run killed after writing rows beyond its last checkpoint, or in the middle of a row, resumes with rows
+    1..k of its checkpoint k: none lost, none repeated, no fragment."""
+    from dexwarp_rs.learn.train import _MetricsLog
+
+    def row(i):
+        return ",".join([str(i)] + ["0.5"] * (len(CSV_FIELDS) - 1))
+
+    csv_path = tmp_path / "metrics.csv"
+    csv_path.write_text(",".join(CSV_FIELDS) + "\n" + "\n".join(row(i) for i in (1, 2, 3, 4)) + "\n1")  # "1" of row 5
+    log = _MetricsLog(tmp_path, 3, enabled=True)
+    log.close()
+    assert [r["iteration"] for r in csv.DictReader(csv_path.open())] == ["1", "2", "3"]
+    assert [r["iteration"] for r in log.rows] == ["1", "2", "3"]
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 def test_bad_checkpoint_files(tmp_path):

@@ -59,11 +59,17 @@ def test_replay_from_the_observed_warmups_is_bitwise_a_rollout_from_scratch(runs
     obs_c, obs_s = observe(cached, eps), observe(scratch, eps)
     for field in ("pose", "settled"):
         assert getattr(obs_c, field).tobytes() == getattr(obs_s, field).tobytes()
-    assert_bitwise(episodes.replay(cached.engine, cached.demo, obs_c, actions), episodes.replay(scratch.engine, scratch.demo, obs_s, actions))
+    assert_bitwise(
+        episodes.replay(cached.engine, cached.demo, obs_c, actions),
+        episodes.replay(scratch.engine, scratch.demo, obs_s, actions),
+    )
     # Traces too (every control step of every episode).
     plans, lengths = episodes.warp_plans(cached.demo, actions, obs_c.settled, obs_c.batch["reset_command"])
     record = np.ones(len(eps), dtype=bool)
-    traced = [s.engine.rollout(dict(o.batch, plans=plans, lengths=lengths), record=record) for s, o in ((cached, obs_c), (scratch, obs_s))]
+    traced = [
+        s.engine.rollout(dict(o.batch, plans=plans, lengths=lengths), record=record)
+        for s, o in ((cached, obs_c), (scratch, obs_s))
+    ]
     assert_bitwise(*traced)
     # The 4 distinct warm-ups (each object's twice) were simulated once, in observe, and reused by both rollouts.
     after = cached.engine.warmup_cache_stats()

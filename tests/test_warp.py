@@ -11,14 +11,13 @@ import itertools
 
 import numpy as np
 import pytest
-from _support import need_data
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 import dexwarp_rs as dw
-
+from _support import need_data
 
 # The constants of method.md §2–3 and o6-hand.md, restated here on purpose (the test must not read them
 # from the code under test).
@@ -226,7 +225,9 @@ def test_real_trajectory_reach_steps_are_bounded(graspm3):
         assert np.all(step <= REACH_M + 1e-9) and np.all(turn <= REACH_RAD + 1e-9)
         # No Euler jump anywhere in the plan (the virtual rotary joints are unlimited). Away from gimbal lock
         # the Euler rates are at most 2·|ω| / |cos pitch|, and no frame here turns by more than 0.15 rad.
-        turns = (Rotation.from_euler("XYZ", poses[:-1, 3:6]).inv() * Rotation.from_euler("XYZ", poses[1:, 3:6])).magnitude()
+        turns = (
+            Rotation.from_euler("XYZ", poses[:-1, 3:6]).inv() * Rotation.from_euler("XYZ", poses[1:, 3:6])
+        ).magnitude()
         assert turns.max() < 0.15
         regular = (np.abs(np.cos(poses[:-1, 4])) > 0.3) & (np.abs(np.cos(poses[1:, 4])) > 0.3)
         assert np.all(np.abs(np.diff(poses[:, 3:6], axis=0))[regular] < 1.0)
@@ -261,15 +262,21 @@ def test_batch_equals_single_calls():
     resets = np.repeat(reset[None], n, axis=0)
     resets[:, :3] += rng.uniform(-0.1, 0.1, (n, 3))
     for threads in (1, 2, None):
-        plans, lengths = dw.warp_plans(demo, o0, LIFT_ONSET, WRIST_OFFSET, actions, objects, resets, num_threads=threads)
+        plans, lengths = dw.warp_plans(
+            demo, o0, LIFT_ONSET, WRIST_OFFSET, actions, objects, resets, num_threads=threads
+        )
         assert plans.dtype == np.float64 and lengths.dtype == np.int64
         assert plans.shape == (n, lengths.max(), 12)
         for i in range(n):
             single = call_plan(demo, o0, actions[i], objects[i], resets[i])
             assert lengths[i] == len(single)
             np.testing.assert_array_equal(plans[i, : lengths[i]], single)
-            np.testing.assert_array_equal(plans[i, lengths[i] :], np.repeat(single[-1:], plans.shape[1] - lengths[i], 0))
-    empty, empty_len = dw.warp_plans(demo, o0, LIFT_ONSET, WRIST_OFFSET, np.zeros((0, 12)), np.zeros((0, 3)), np.zeros((0, 12)))
+            np.testing.assert_array_equal(
+                plans[i, lengths[i] :], np.repeat(single[-1:], plans.shape[1] - lengths[i], 0)
+            )
+    empty, empty_len = dw.warp_plans(
+        demo, o0, LIFT_ONSET, WRIST_OFFSET, np.zeros((0, 12)), np.zeros((0, 3)), np.zeros((0, 12))
+    )
     assert empty.shape == (0, 0, 12) and empty_len.shape == (0,)
 
 
@@ -277,24 +284,42 @@ def test_float32_inputs_are_accepted():
     demo, o0, reset = synthetic_demo()
     a = np.linspace(-1, 1, 12)
     got = call_plan(demo.astype(np.float32), o0.astype(np.float32), a.astype(np.float32), o0, reset.astype(np.float32))
-    want = call_plan(demo.astype(np.float32).astype(np.float64), o0.astype(np.float32).astype(np.float64),
-                     a.astype(np.float32).astype(np.float64), o0,
-                     reset.astype(np.float32).astype(np.float64))
+    want = call_plan(
+        demo.astype(np.float32).astype(np.float64),
+        o0.astype(np.float32).astype(np.float64),
+        a.astype(np.float32).astype(np.float64),
+        o0,
+        reset.astype(np.float32).astype(np.float64),
+    )
     np.testing.assert_array_equal(got, want)
 
 
 def _bad(**override):
     demo, o0, reset = synthetic_demo()
-    args = dict(demo_actions=demo, demo_object_pos=o0, lift_onset=LIFT_ONSET, wrist_offset=WRIST_OFFSET,
-                action=np.zeros(12), object_pos=o0, reset_command=reset)
+    args = dict(
+        demo_actions=demo,
+        demo_object_pos=o0,
+        lift_onset=LIFT_ONSET,
+        wrist_offset=WRIST_OFFSET,
+        action=np.zeros(12),
+        object_pos=o0,
+        reset_command=reset,
+    )
     args.update(override)
     return lambda: dw.warp_plan(**args)
 
 
 def _bad_batch(**override):
     demo, o0, reset = synthetic_demo()
-    args = dict(demo_actions=demo, demo_object_pos=o0, lift_onset=LIFT_ONSET, wrist_offset=WRIST_OFFSET,
-                actions=np.zeros((3, 12)), object_pos=np.repeat(o0[None], 3, 0), reset_command=np.repeat(reset[None], 3, 0))
+    args = dict(
+        demo_actions=demo,
+        demo_object_pos=o0,
+        lift_onset=LIFT_ONSET,
+        wrist_offset=WRIST_OFFSET,
+        actions=np.zeros((3, 12)),
+        object_pos=np.repeat(o0[None], 3, 0),
+        reset_command=np.repeat(reset[None], 3, 0),
+    )
     args.update(override)
     return lambda: dw.warp_plans(**args)
 

@@ -17,15 +17,21 @@ from . import __version__
 # The help must be the module's own (tests/test_layout.py checks that they agree).
 COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("train", "dexwarp_rs.learn.train", "train the warp policy with one-step PPO"),
-    ("export-model", "dexwarp_rs.learn.train",
-     "write a run's checkpoint as a model to ship (weights, config, log; no optimiser state)"),
+    (
+        "export-model",
+        "dexwarp_rs.learn.train",
+        "write a run's checkpoint as a model to ship (weights, config, log; no optimiser state)",
+    ),
     ("eval", "dexwarp_rs.learn.evaluate", "evaluate a trained policy (easy / hard track, vs the no-warp baseline)"),
     ("pretrain-encoder", "dexwarp_rs.learn.encoder", "pretrain the PointNet auto-encoder on object clouds"),
     ("replay", "dexwarp_rs.fidelity.replay", "the challenge's demo filter: replay trajectories open-loop"),
     ("pick-demo", "dexwarp_rs.data.pick_demo", "replay candidate demonstrations and keep one the engine verifies"),
-    ("crosscheck", "dexwarp_rs.fidelity.crosscheck",
-     "run the same episodes in the rapier engine and in MuJoCo and compare the outcomes"),
-    ("render", "dexwarp_rs.fidelity.render", "draw one episode of the rapier engine as an animated GIF"),
+    (
+        "crosscheck",
+        "dexwarp_rs.fidelity.crosscheck",
+        "run the same episodes in the rapier engine and in MuJoCo and compare the outcomes",
+    ),
+    ("render", "dexwarp_rs.render_cmd", "draw one episode of the rapier engine as an animated GIF"),
 )
 
 

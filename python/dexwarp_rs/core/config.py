@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from .engine import COMMAND_DIM
 
 __all__ = [
     "ConfigError",
@@ -37,7 +40,7 @@ __all__ = [
 # ------------------------------------------------------------------------------------------------
 # Constants of the method and the task, each with its source.
 # ------------------------------------------------------------------------------------------------
-ACTION_DIM = 12  # §2: the 12-D warp action a ∈ [−1, 1]¹²
+ACTION_DIM = COMMAND_DIM  # §2: the warp action a ∈ [−1, 1]¹², one component per command (the engine's 12)
 POSE_OBS_DIM = 14  # §4: palm pose (3 + 4) and object pose (3 + 4), quaternions xyzw
 NUM_POINTS = 512  # §4: fixed-index subsample of 512 points of the object cloud
 PROJECTION_DIM = 128  # §4: trained linear projection of the frozen embedding to z ∈ R¹²⁸
@@ -50,8 +53,9 @@ KL_TARGET = 0.016  # §5: target KL of the adaptive learning-rate controller
 LR_FACTOR = 1.5  # §5: divide above 2× target, multiply below target / 2
 LR_MIN, LR_MAX = 1e-5, 1e-2  # §5: learning-rate bounds
 LR_INIT = 3e-4  # §5: initial (default) learning rate
-EASY_MASS_KG = 0.02  # §6 / task-spec §5.2: easy track and training mass, 20 g
-EASY_FRICTION = 20.0  # §6 / task-spec §5.2: easy track and training friction
+# The easy track's and training's mass (20 g) and friction (20) are the engine's TaskConfig
+# `object.default_mass` / `object.default_friction` (task-spec §5.2): `engine.easy_physics` reads them, so a
+# task-config override moves train, eval and replay alike. The hard track exists only here (Python):
 HARD_MASS_RANGE_KG = (0.02, 0.2)  # §6 / task-spec §9: hard track mass ~ U[20, 200] g per episode
 HARD_FRICTION_RANGE = (1.0, 20.0)  # §6 / task-spec §9: hard track friction ~ U[1, 20] per episode
 OBJ_SCALE_RANGE = (0.05, 0.126)  # task-spec §0: GraspM3 `obj_scale` range (normalised meshes, diagonal ≈ 2)
@@ -178,7 +182,9 @@ class PPOConfig:
             raise ConfigError(f"ppo.lr_min ({self.lr_min}) must not exceed ppo.lr_max ({self.lr_max})")
         _positive_float(self, "lr_init")
         if not self.lr_min <= self.lr_init <= self.lr_max:
-            raise ConfigError(f"ppo.lr_init ({self.lr_init}) must lie in [lr_min, lr_max] = [{self.lr_min}, {self.lr_max}]")
+            raise ConfigError(
+                f"ppo.lr_init ({self.lr_init}) must lie in [lr_min, lr_max] = [{self.lr_min}, {self.lr_max}]"
+            )
         if not self.lr_factor > 1.0:
             raise ConfigError(f"ppo.lr_factor must be > 1, got {self.lr_factor}")
         if self.kl_estimator not in KL_ESTIMATORS:
@@ -222,9 +228,22 @@ class TrainConfig:
     rotate_every: int = 5
     trajectory_pool: int = 0
     reward: str = "success_and_held"  # §3
-    # Training physics = the easy track (§6; the paper trained on easy physics only).
-    mass: float = EASY_MASS_KG
-    friction: float = EASY_FRICTION
+    # Training physics = the easy track (§6; the paper trained on easy physics only). Unset = the engine's
+    # `object.default_mass` / `object.default_friction` (20 g, 20; engine.easy_physics); a number overrides it.
+    mass: float | None = None
+    friction: float | None = None
+    # A JSON file of TaskConfig overrides (the format of `dexwarp replay --config`, e.g.
+    # {"object": {"default_mass": 0.05}}) for the run's engine; "" = none. The profile is `profile`'s. The
+    # overrides are recorded in the checkpoint, which `--resume` and `dexwarp eval` use.
+    task_config: str = ""
+    # Mesh files (OBJ, STL, PLY, GLB, ...) as extra objects, named by file stem (docs/architecture.md "data"):
+    # normalised, CoACD-decomposed (cached under paths.cache_dir()), episodes generated as for the built-in
+    # shapes. With meshes and no `objects`, the run uses the meshes only; `objects` adds objects of `meshdata`.
+    meshes: tuple[str, ...] = ()
+    mesh_scale: float = 1.0  # metres per mesh-file unit (0.001 for a file in millimetres)
+    # How the meshes rest on the table in their episodes: "stable" = on their most stable face (like the
+    # built-in irregular shapes), "+z" (as modelled) or another axis, "all" = GraspM3's up-axis proportions.
+    mesh_up: str = "stable"
     seed: int = 0
     # Where the networks live: "cpu", or "cuda" (each torchrun rank on GPU LOCAL_RANK, NCCL collectives).
     # The engine always runs on the CPU.
@@ -239,6 +258,11 @@ class TrainConfig:
     # bitwise identical. ≥ the episodes of an iteration (per rank) for full reuse; 90–200 kB each with the
     # built-in objects; 0 = off.
     warmup_cache: int = 512
+    # torch's intra-op threads for the learner (encoder, policy, PPO update); 0 = torch's default (one per
+    # core). The learner is small, and torch's threads spin against the engine's for the same cores: one is
+    # the fastest here (docs/performance.md). The update's float summation order depends on it, so runs are
+    # bitwise reproducible for a given value only.
+    torch_threads: int = 1
     # Stop an episode once the object was lifted, dropped and lies still out of the hand's reach for 3
     # control steps (TaskConfig.early_stop, rollout.rs). Not provably outcome-preserving (an open-loop plan
     # could bring the hand back), so off by default; on the built-in assets success and held were identical
@@ -256,10 +280,12 @@ class TrainConfig:
             raise ConfigError(f"train.split_seed: expected -1 (sorted) or a seed >= 0, got {self.split_seed!r}")
         _nonneg_int(self, "num_threads")
         _nonneg_int(self, "warmup_cache")
+        _nonneg_int(self, "torch_threads")
         if self.reward not in REWARD_KINDS:
             raise ConfigError(f"train.reward: {self.reward!r} is not one of {list(REWARD_KINDS)}")
-        _positive_float(self, "mass")
-        _positive_float(self, "friction")
+        _optional_positive_float(self, "mass")
+        _optional_positive_float(self, "friction")
+        _mesh_fields(self)
         _nonneg_int(self, "seed")
         _positive_int(self, "checkpoint_every")
         if self.device not in ("cpu", "cuda"):
@@ -276,17 +302,23 @@ class EvalConfig:
     """`dexwarp eval` (§6)."""
 
     chunk: int = 256  # episodes per engine call: memory is bounded by this, not by the object count
-    easy_mass: float = EASY_MASS_KG
-    easy_friction: float = EASY_FRICTION
+    # Unset = the engine's `object.default_mass` / `object.default_friction` (as train.mass / train.friction).
+    easy_mass: float | None = None
+    easy_friction: float | None = None
     hard_mass_range: tuple[float, float] = HARD_MASS_RANGE_KG
     hard_friction_range: tuple[float, float] = HARD_FRICTION_RANGE
     seed: int = 0  # hard-track draws
     max_trajectories: int = 0  # per object (0 = every trajectory index)
+    # Mesh files to evaluate (as train.meshes): with meshes and no `dexwarp eval --objects`, only the meshes.
+    meshes: tuple[str, ...] = ()
+    mesh_scale: float = 1.0
+    mesh_up: str = "stable"
 
     def validate(self) -> None:
         _positive_int(self, "chunk")
-        _positive_float(self, "easy_mass")
-        _positive_float(self, "easy_friction")
+        _optional_positive_float(self, "easy_mass")
+        _optional_positive_float(self, "easy_friction")
+        _mesh_fields(self)
         _range(self, "hard_mass_range", lo=0.0, strict_lo=True)
         _range(self, "hard_friction_range", lo=0.0, strict_lo=True)
         _nonneg_int(self, "seed")
@@ -304,7 +336,7 @@ class RunConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
     evaluate: EvalConfig = field(default_factory=EvalConfig)
 
-    def validate(self) -> "RunConfig":
+    def validate(self) -> RunConfig:
         for f in dataclasses.fields(self):
             getattr(self, f.name).validate()
         return self
@@ -313,7 +345,7 @@ class RunConfig:
         return {f.name: _section_to_dict(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> "RunConfig":
+    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> RunConfig:
         if not isinstance(data, dict):
             raise ConfigError(f"{source}: expected a table of sections, got {type(data).__name__}")
         sections = {f.name: f for f in dataclasses.fields(cls)}
@@ -334,7 +366,8 @@ class RunConfig:
         for name, section in self.to_dict().items():
             lines.append(f"[{name}]")
             for key, value in section.items():
-                lines.append(f"{key} = {_toml_value(value)}")
+                if value is not None:  # TOML has no null: an unset optional is a missing key
+                    lines.append(f"{key} = {_toml_value(value)}")
             lines.append("")
         return "\n".join(lines)
 
@@ -391,7 +424,10 @@ def _coerce(value: Any, annotation: Any, name: str, source: str) -> Any:
             raise ConfigError(f"{source}: {name} must have {len(args)} elements, got {len(value)}")
         return tuple(_coerce(v, a, f"{name}[{i}]", source) for i, (v, a) in enumerate(zip(value, args)))
     if origin in (typing.Union, types.UnionType):
-        raise ConfigError(f"{source}: {name}: union types are not supported in configs")
+        members = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if len(members) != 1 or len(typing.get_args(annotation)) != 2:
+            raise ConfigError(f"{source}: {name}: union types other than X | None are not supported in configs")
+        return None if value is None else _coerce(value, members[0], name, source)
     if annotation is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{source}: {name} must be true or false, got {value!r}")
@@ -456,8 +492,10 @@ def _nonneg_int(obj: Any, name: str) -> None:
 
 def _positive_ints(obj: Any, name: str, allow_empty: bool = False) -> None:
     v = getattr(obj, name)
-    if not isinstance(v, tuple) or (not v and not allow_empty) or any(
-        isinstance(x, bool) or not isinstance(x, int) or x <= 0 for x in v
+    if (
+        not isinstance(v, tuple)
+        or (not v and not allow_empty)
+        or any(isinstance(x, bool) or not isinstance(x, int) or x <= 0 for x in v)
     ):
         raise ConfigError(f"{_section_name(obj)}.{name} must be a list of positive integers, got {v!r}")
 
@@ -468,10 +506,27 @@ def _positive_float(obj: Any, name: str) -> None:
         raise ConfigError(f"{_section_name(obj)}.{name} must be a positive finite number, got {v!r}")
 
 
+def _optional_positive_float(obj: Any, name: str) -> None:
+    if getattr(obj, name) is not None:
+        _positive_float(obj, name)
+
+
+def _mesh_fields(obj: Any) -> None:
+    meshes = obj.meshes
+    if not isinstance(meshes, tuple) or not all(isinstance(m, str) and m for m in meshes):
+        raise ConfigError(f"{_section_name(obj)}.meshes must be a list of mesh file paths, got {meshes!r}")
+    _positive_float(obj, "mesh_scale")
+    up = obj.mesh_up
+    if not isinstance(up, str) or not (up in ("stable", "all") or re.fullmatch(r"[+-][xyz]", up)):
+        raise ConfigError(f"{_section_name(obj)}.mesh_up must be 'stable', 'all' or an axis such as '+z', got {up!r}")
+
+
 def _range(obj: Any, name: str, lo: float, strict_lo: bool) -> None:
     v = getattr(obj, name)
     ok = isinstance(v, tuple) and len(v) == 2 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v)
     if ok:
         ok = (v[0] > lo if strict_lo else v[0] >= lo) and v[0] <= v[1]
     if not ok:
-        raise ConfigError(f"{_section_name(obj)}.{name} must be [low, high] with {lo} {'<' if strict_lo else '<='} low <= high, got {v!r}")
+        raise ConfigError(
+            f"{_section_name(obj)}.{name} must be [low, high] with {lo} {'<' if strict_lo else '<='} low <= high, got {v!r}"
+        )

@@ -7,6 +7,11 @@
   pads ragged plans.
 * ``rollout_chunks`` runs a batch in chunks so memory stays bounded whatever the episode count, with a progress
   bar, and concatenates the results.
+* The constants and defaults that cross the Rust/Python boundary, named once here from the engine:
+  ``COMMAND_DIM`` / ``WRIST_COMMANDS`` / ``NUM_JOINTS`` (``_native.NUM_COMMANDS`` ...), ``command_limits`` /
+  ``finger_limits`` (the joint limits of the commands, from ``describe_hand()``), ``easy_physics`` (the
+  easy-track and training mass and friction: ``task_config()["object"]``), ``read_task_config`` (a JSON file
+  of TaskConfig overrides, as ``dexwarp replay --config`` / ``dexwarp train --task-config`` take).
 
 Result keys, value conventions (NaN for what a diverged episode could not measure, NaN rows padding traces) and
 the episode protocol are the engine's: docs/architecture.md "Engine" and ``crates/warp-core/src/rollout.rs``.
@@ -14,10 +19,12 @@ the episode protocol are the engine's: docs/architecture.md "Engine" and ``crate
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -25,20 +32,84 @@ import numpy as np
 from .. import _native
 from . import paths
 
-COMMAND_DIM = 12
+# The command layout (docs/architecture.md): the engine's, named once for the whole package.
+COMMAND_DIM: int = _native.NUM_COMMANDS  # 12: [x, y, z, roll, pitch, yaw, 6 finger targets]
+WRIST_COMMANDS: int = _native.NUM_WRIST_COMMANDS  # 6: the virtual wrist joints lead the command
+NUM_JOINTS: int = _native.NUM_JOINTS  # 17: the hand's DOFs in Isaac order
 DEFAULT_CHUNK = 256  # episodes per native call: large enough to keep every core busy, small enough for memory
 
 # What makes a run's engine: `make_engine` or a stand-in with its signature, (hand, config) → (engine, hand label).
 EngineFactory = Callable[..., tuple[_native.Engine, str]]
 
 
-def make_engine(hand: str | os.PathLike[str] | None = None,
-                config: dict[str, Any] | None = None) -> tuple[_native.Engine, str]:
+def make_engine(
+    hand: str | os.PathLike[str] | None = None, config: dict[str, Any] | None = None
+) -> tuple[_native.Engine, str]:
     """An engine for ``hand`` (None → official URDF if present, else the built-in hand) with TaskConfig
     overrides ``config`` (nested dict, see ``dexwarp_rs.default_task_config()``). Returns (engine, hand label)."""
     path, label = paths.resolve_hand(hand)
     engine = _native.Engine(str(path), json.dumps(config or {}))
     return engine, label
+
+
+def command_limits(hand: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """(lower (12,), upper (12,)): the limits of the joint each command drives, from ``engine.describe_hand()``
+    (the joint whose ``command`` is ``{"action": i}``), so no limit of the hand is restated in Python."""
+    lower, upper = np.full(COMMAND_DIM, np.nan), np.full(COMMAND_DIM, np.nan)
+    for joint in hand["joints"]:
+        i = joint["command"].get("action")
+        if i is not None:
+            lower[i], upper[i] = float(joint["lower"]), float(joint["upper"])
+    if np.isnan(lower).any():
+        missing = np.flatnonzero(np.isnan(lower)).tolist()
+        raise ValueError(f"hand {hand.get('source', '?')}: no joint is driven by command(s) {missing}")
+    return lower, upper
+
+
+@functools.lru_cache(maxsize=8)
+def _default_hand_limits(hand: str | None) -> tuple[np.ndarray, np.ndarray]:
+    engine, _ = make_engine(hand)
+    return command_limits(engine.describe_hand())
+
+
+def finger_limits(hand: dict[str, Any] | str | os.PathLike[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(lower (6,), upper (6,)) of the finger commands 6..11: from a ``describe_hand()`` dict, or of the hand
+    ``make_engine(hand)`` simulates (None: the default hand, ``paths.resolve_hand``)."""
+    if isinstance(hand, dict):
+        lower, upper = command_limits(hand)
+    else:
+        lower, upper = _default_hand_limits(None if hand is None else str(hand))
+    return lower[WRIST_COMMANDS:].copy(), upper[WRIST_COMMANDS:].copy()
+
+
+def easy_physics(
+    engine: _native.Engine, mass: float | None = None, friction: float | None = None
+) -> tuple[float, float]:
+    """(mass kg, friction) of the easy track and of training: ``mass`` / ``friction`` when given, else the
+    engine's ``object.default_mass`` / ``object.default_friction`` (TaskConfig, task-spec §5.2: 20 g and 20),
+    which a task config override (``--task-config``) moves like every other engine constant."""
+    obj = engine.task_config()["object"]
+    return (
+        float(obj["default_mass"]) if mass is None else float(mass),
+        float(obj["default_friction"]) if friction is None else float(friction),
+    )
+
+
+def read_task_config(path: str | os.PathLike[str] | None) -> dict[str, Any]:
+    """The TaskConfig overrides in a JSON file (``{}`` for None or ""): a JSON object such as
+    ``{"object": {"default_mass": 0.05}}``; the engine checks the keys and values when it is made."""
+    if not path:
+        return {}
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"task config {path} does not exist") from None
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable JSON file of task-config overrides ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: task-config overrides must be a JSON object, got {type(data).__name__}")
+    return data
 
 
 @dataclass
@@ -63,8 +134,13 @@ class Batch:
         n = self.object_id.shape[0] if self.object_id.ndim == 1 else -1
         if n < 0:
             raise ValueError(f"batch['object_id']: expected shape (N,), got {self.object_id.shape}")
-        for name, trailing in (("scale", ()), ("rotation", (3, 3)), ("reset_command", (COMMAND_DIM,)),
-                               ("mass", ()), ("friction", ())):
+        for name, trailing in (
+            ("scale", ()),
+            ("rotation", (3, 3)),
+            ("reset_command", (COMMAND_DIM,)),
+            ("mass", ()),
+            ("friction", ()),
+        ):
             arr = np.asarray(getattr(self, name), dtype=np.float64)
             if arr.shape != (n, *trailing):
                 raise ValueError(f"batch[{name!r}]: expected shape {(n, *trailing)}, got {arr.shape}")
@@ -77,18 +153,31 @@ class Batch:
             raise ValueError(f"batch['lengths']: expected shape ({n},), got {self.lengths.shape}")
 
     @classmethod
-    def replay(cls, object_id: Sequence[int], seqs: np.ndarray, scale: Sequence[float], rotation: np.ndarray,
-               mass: float, friction: float) -> Batch:
+    def replay(
+        cls,
+        object_id: Sequence[int],
+        seqs: np.ndarray,
+        scale: Sequence[float],
+        rotation: np.ndarray,
+        mass: float,
+        friction: float,
+    ) -> Batch:
         """Open-loop replays of full command sequences (N, T, 12): frame 0 is the reset pose, frames 1..T−1 the
         plan (the challenge's demo filter, task-spec §7.3), every episode at the same mass and friction."""
         seqs = np.asarray(seqs, dtype=np.float64)
         if seqs.ndim != 3 or seqs.shape[1] < 2 or seqs.shape[2] != COMMAND_DIM:
             raise ValueError(f"seqs: expected shape (N, T >= 2, {COMMAND_DIM}), got {seqs.shape}")
         n = seqs.shape[0]
-        return cls(object_id=np.asarray(object_id, dtype=np.int64), scale=np.asarray(scale, dtype=np.float64),
-                   rotation=np.asarray(rotation, dtype=np.float64), reset_command=seqs[:, 0], plans=seqs[:, 1:],
-                   lengths=np.full(n, seqs.shape[1] - 1, dtype=np.int64), mass=np.full(n, mass),
-                   friction=np.full(n, friction))
+        return cls(
+            object_id=np.asarray(object_id, dtype=np.int64),
+            scale=np.asarray(scale, dtype=np.float64),
+            rotation=np.asarray(rotation, dtype=np.float64),
+            reset_command=seqs[:, 0],
+            plans=seqs[:, 1:],
+            lengths=np.full(n, seqs.shape[1] - 1, dtype=np.int64),
+            mass=np.full(n, mass),
+            friction=np.full(n, friction),
+        )
 
     def __len__(self) -> int:
         return int(self.object_id.shape[0])
@@ -105,8 +194,11 @@ class Batch:
     @staticmethod
     def concat(batches: Sequence[Batch]) -> Batch:
         plans, lengths = pad_plans([p[:l] for b in batches for p, l in zip(b.plans, b.lengths)])
-        d = {f.name: np.concatenate([getattr(b, f.name) for b in batches])
-             for f in fields(Batch) if f.name not in ("plans", "lengths")}
+        d = {
+            f.name: np.concatenate([getattr(b, f.name) for b in batches])
+            for f in fields(Batch)
+            if f.name not in ("plans", "lengths")
+        }
         return Batch(plans=plans, lengths=lengths, **d)
 
 
@@ -120,7 +212,7 @@ def pad_plans(plans: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     out = np.empty((len(arrs), int(lengths.max()) if arrs else 1, COMMAND_DIM))
     for i, a in enumerate(arrs):
         out[i, : len(a)] = a
-        out[i, len(a):] = a[-1]
+        out[i, len(a) :] = a[-1]
     return out, lengths
 
 
@@ -143,9 +235,17 @@ def _concat_results(parts: list[dict[str, Any]], starts: list[int]) -> dict[str,
     return out
 
 
-def rollout_chunks(engine: _native.Engine, batch: Batch, record: np.ndarray | None = None, early_stop: bool = False,
-                   chunk: int = DEFAULT_CHUNK, num_threads: int | None = None, progress: bool = True,
-                   desc: str = "rollout", observe_only: bool = False) -> dict[str, Any]:
+def rollout_chunks(
+    engine: _native.Engine,
+    batch: Batch,
+    record: np.ndarray | None = None,
+    early_stop: bool = False,
+    chunk: int = DEFAULT_CHUNK,
+    num_threads: int | None = None,
+    progress: bool = True,
+    desc: str = "rollout",
+    observe_only: bool = False,
+) -> dict[str, Any]:
     """Roll out (or, with ``observe_only``, reset + warm up) ``batch`` in chunks of ``chunk`` episodes and return
     the concatenated result dict (docs/architecture.md); ``trace_index`` refers to the whole batch."""
     from tqdm.auto import tqdm

@@ -23,8 +23,8 @@ Recorded paths (hand labels, encoder and object sources in files the project wri
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 DATA_ENV = "DEXWARP_DATA"
 ASSETS_ENV = "DEXWARP_ASSETS"

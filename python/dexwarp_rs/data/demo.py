@@ -14,20 +14,21 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from .. import _native
 from ..core import engine as engine_mod
 from ..core import paths
+from ..core.engine import COMMAND_DIM
 from . import scripted
 
 DEMO_FORMAT = "dexwarp-demo-v1"
 LIFT_RISE = 0.02  # m: lift onset = first frame with the object risen > 2 cm (method.md §1)
-COMMAND_DIM = 12
 BUILTIN_DEMO_RELPATH = Path("demo/builtin_demo.json")
 
 
@@ -149,47 +150,86 @@ class Candidate:
     source: str
 
 
-def verify(engine: _native.Engine, object_ids: dict[str, int], cands: list[Candidate], mass: float, friction: float,
-           progress: bool = True) -> list[dict[str, Any]]:
+def verify(
+    engine: _native.Engine,
+    object_ids: dict[str, int],
+    cands: list[Candidate],
+    mass: float,
+    friction: float,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
     """Replay every candidate (frames 1.. as the plan, frame 0 as the reset) and return, per candidate, the
     outcome and its lift onset."""
     n = len(cands)
-    batch = engine_mod.Batch.replay([object_ids[c.object] for c in cands], np.stack([c.seq for c in cands]),
-                                    [c.scale for c in cands], np.stack([c.rotation for c in cands]), mass, friction)
-    res = engine_mod.rollout_chunks(engine, batch, record=np.ones(n, dtype=bool), progress=progress,
-                                    desc="verifying candidates")
+    batch = engine_mod.Batch.replay(
+        [object_ids[c.object] for c in cands],
+        np.stack([c.seq for c in cands]),
+        [c.scale for c in cands],
+        np.stack([c.rotation for c in cands]),
+        mass,
+        friction,
+    )
+    res = engine_mod.rollout_chunks(
+        engine, batch, record=np.ones(n, dtype=bool), progress=progress, desc="verifying candidates"
+    )
     out = []
     for i in range(n):
         z = res["trace_obj_pose"][i, :, 2]
         settled = float(res["settled_pos"][i, 2])
-        out.append({
-            "success": bool(res["success"][i]), "held": bool(res["held"][i]),
-            "final_lift_m": float(res["final_lift"][i]), "max_lift_m": float(res["max_lift"][i]),
-            "status": str(res["status_reason"][i] or "ok"),
-            "lift_onset": lift_onset(z, settled), "settled_pos": res["settled_pos"][i].tolist(),
-        })
+        out.append(
+            {
+                "success": bool(res["success"][i]),
+                "held": bool(res["held"][i]),
+                "final_lift_m": float(res["final_lift"][i]),
+                "max_lift_m": float(res["max_lift"][i]),
+                "status": str(res["status_reason"][i] or "ok"),
+                "lift_onset": lift_onset(z, settled),
+                "settled_pos": res["settled_pos"][i].tolist(),
+            }
+        )
     return out
 
 
-def pick(engine: _native.Engine, object_ids: dict[str, int], cands: list[Candidate], hand_label: str, profile: str,
-         mass: float, friction: float, progress: bool = True,
-         rank: Callable[[Demo], float] | None = None) -> tuple[Demo | None, list[dict[str, Any]]]:
+def pick(
+    engine: _native.Engine,
+    object_ids: dict[str, int],
+    cands: list[Candidate],
+    hand_label: str,
+    profile: str,
+    mass: float,
+    friction: float,
+    progress: bool = True,
+    rank: Callable[[Demo], float] | None = None,
+) -> tuple[Demo | None, list[dict[str, Any]]]:
     """Verify candidates and keep the best verified one (success ∧ held, lift onset found). Best = the
     largest final lift, or with `rank` the highest rank(demo) (ties: the larger final lift); the chosen
     demo's rank is recorded in its verification as ``rank``. The demo is None when no candidate verifies."""
     outcomes = verify(engine, object_ids, cands, mass, friction, progress)
-    ok = [i for i, o in enumerate(outcomes) if o["success"] and o["held"] and o["lift_onset"] is not None
-          and o["lift_onset"] >= 2]
+    ok = [
+        i
+        for i, o in enumerate(outcomes)
+        if o["success"] and o["held"] and o["lift_onset"] is not None and o["lift_onset"] >= 2
+    ]
     if not ok:
         return None, outcomes
 
     def make(i: int) -> Demo:
         c, o = cands[i], outcomes[i]
-        return Demo(actions=c.seq[1:], reset_command=c.seq[0], object_pos=np.array(o["settled_pos"]),
-                    lift_onset=o["lift_onset"], wrist_offset=scripted.WRIST_OFFSET.copy(), object=c.object,
-                    scale=c.scale, rotation=c.rotation, source=c.source, hand=paths.portable_label(hand_label), profile=profile,
-                    verification={k: o[k] for k in ("success", "held", "final_lift_m", "max_lift_m")}
-                    | {"candidates": len(cands), "verified": len(ok), "mass": mass, "friction": friction})
+        return Demo(
+            actions=c.seq[1:],
+            reset_command=c.seq[0],
+            object_pos=np.array(o["settled_pos"]),
+            lift_onset=o["lift_onset"],
+            wrist_offset=scripted.WRIST_OFFSET.copy(),
+            object=c.object,
+            scale=c.scale,
+            rotation=c.rotation,
+            source=c.source,
+            hand=paths.portable_label(hand_label),
+            profile=profile,
+            verification={k: o[k] for k in ("success", "held", "final_lift_m", "max_lift_m")}
+            | {"candidates": len(cands), "verified": len(ok), "mass": mass, "friction": friction},
+        )
 
     scores = {i: rank(make(i)) for i in ok} if rank is not None else {}
     for i, v in scores.items():

@@ -12,11 +12,14 @@ runs it through the two halves here, so all of them see and replay exactly the s
     reward = episode_reward(result, kind)                             r ∈ {0, 1} (method.md §3)
 
 ``episode_schedule`` is ``dexwarp train``'s episode list of one iteration (trajectory rotation, method.md §5);
-``load_training_data`` reads a run's objects and trajectories and its train / held-out split.
+``load_training_data`` reads a run's objects and trajectories and its train / held-out split; mesh files join
+them with generated episodes (``shapes.mesh_objects``).
 """
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .. import _native
+from ..core import engine as engine_mod
 from ..core import paths
 from ..core.config import ACTION_DIM
 from . import graspm3, objects, shapes
@@ -61,6 +65,7 @@ class TrainingData:
     held_out: tuple[str, ...]
     meshdata: str
     trajectories: str
+    meshes: tuple[str, ...] = ()  # the mesh files among the objects (``shapes.mesh_objects``), resolved
 
     def trajectory_count(self, name: str) -> int:
         return int(self.scale[name].shape[0])
@@ -104,43 +109,74 @@ def load_training_data(
     held_out_count: int = 0,
     canonicalise: bool = False,
     split_seed: int = -1,
+    meshes: Sequence[str | os.PathLike[str]] = (),
+    mesh_scale: float = 1.0,
+    mesh_up: str = "stable",
 ) -> TrainingData:
-    """Objects with both meshdata and a trajectory (or episode) file; empty paths = the built-in objects.
+    """Objects with both meshdata and a trajectory (or episode) file; empty paths = the built-in objects;
+    plus the mesh files `meshes` (named by stem, episodes generated: `shapes.mesh_objects` with `mesh_scale`
+    and `mesh_up`), after them.
 
-    `names` empty = every object with a trajectory file. `held_out` objects are loaded but not trained on;
-    without an explicit `held_out` or `names`, `held_out_count` objects are held out: the last names (sorted)
-    when `split_seed` is -1, else a seeded random draw by object (`held_out_split`).
+    `names` empty = every object with a trajectory file, or with `meshes`, none (the meshes only). `held_out`
+    objects (of either kind) are loaded but not trained on; without an explicit `held_out`, `names` or
+    `meshes`, `held_out_count` objects are held out: the last names (sorted) when `split_seed` is -1, else a
+    seeded random draw by object (`held_out_split`).
     """
     builtin_mesh, builtin_traj = default_sources()
     mesh_dir = Path(meshdata) if meshdata else builtin_mesh
     traj_dir = Path(trajectories) if trajectories else builtin_traj
-    files = episode_files(traj_dir)
+    mesh_set = shapes.mesh_objects(meshes, mesh_scale, mesh_up) if meshes else None
+    mesh_names = mesh_set.objects.names if mesh_set is not None else ()
+    file_held = [n for n in held_out if n not in mesh_names]
+    if names or file_held or mesh_set is None:
+        files = episode_files(traj_dir)
+    else:
+        files = {}
     if names:
         missing = [n for n in names if n not in files]
         if missing:
             raise ValueError(f"objects: no trajectory file in {traj_dir} for {missing}")
-        chosen = list(names) + [n for n in held_out if n not in names]
+        chosen = list(names) + [n for n in file_held if n not in names]
+    elif mesh_set is not None:
+        chosen = list(file_held)
     else:
         chosen = list(files)
-    if not chosen:
+    if not chosen and mesh_set is None:
         raise ValueError(f"{traj_dir}: no trajectory files (<object>.npy or <object>.npz)")
-    unknown = [n for n in held_out if n not in files]
+    unknown = [n for n in file_held if n not in files]
     if unknown:
-        raise ValueError(f"train.held_out: no trajectory file in {traj_dir} for {unknown}")
+        raise ValueError(f"train.held_out: no trajectory file in {traj_dir} and no mesh file for {unknown}")
+    clash = [n for n in mesh_names if n in chosen]
+    if clash:
+        raise ValueError(
+            f"meshes: {[str(f) for f, n in zip(mesh_set.files, mesh_names) if n in clash]} would be "  # type: ignore[union-attr]
+            f"named like the objects {clash} of {traj_dir}; rename the file(s)"
+        )
+    every = chosen + list(mesh_names)
     if held_out:
         held = tuple(held_out)
-    elif held_out_count and not names:  # an explicit object list is used as given
-        if held_out_count >= len(chosen):
-            raise ValueError(f"train.held_out_count: {held_out_count} would leave no training object of {len(chosen)}")
-        held = held_out_split(chosen, held_out_count, split_seed)
+    elif held_out_count and not names and mesh_set is None:  # an explicit object list is used as given
+        if held_out_count >= len(every):
+            raise ValueError(f"train.held_out_count: {held_out_count} would leave no training object of {len(every)}")
+        held = held_out_split(every, held_out_count, split_seed)
     else:
         held = ()
-    object_set = objects.from_graspm3(mesh_dir, chosen) if meshdata else objects.builtin(chosen)
+    sets = []
+    if chosen:
+        sets.append(objects.from_graspm3(mesh_dir, chosen) if meshdata else objects.builtin(chosen))
     reset, scale, rot = {}, {}, {}
     for name in chosen:
         reset[name], scale[name], rot[name] = _read_episodes(files[name], canonicalise)
-    train = tuple(n for n in chosen if n not in held)
-    return TrainingData(object_set, reset, scale, rot, train, held, str(mesh_dir.resolve()), str(traj_dir.resolve()))
+    if mesh_set is not None:
+        sets.append(mesh_set.objects)
+        for name, e in mesh_set.episodes.items():
+            reset[name], scale[name], rot[name] = e.reset_command.copy(), e.obj_scale.copy(), e.obj_rotmat.copy()
+    object_set = sets[0] if len(sets) == 1 else objects.ObjectSet.concat(sets)
+    train = tuple(n for n in every if n not in held)
+    mesh_files = tuple(str(f.resolve()) for f in mesh_set.files) if mesh_set is not None else ()
+    return TrainingData(
+        object_set, reset, scale, rot, train, held, str(mesh_dir.resolve()), str(traj_dir.resolve()), mesh_files
+    )
 
 
 def held_out_split(names: list[str] | tuple[str, ...], count: int, seed: int) -> tuple[str, ...]:
@@ -153,7 +189,9 @@ def held_out_split(names: list[str] | tuple[str, ...], count: int, seed: int) ->
     return tuple(ordered[i] for i in sorted(pick))
 
 
-def episode_schedule(train: tuple[str, ...], counts: dict[str, int], iteration: int, envs_per_object: int, rotate_every: int, pool: int) -> list[tuple[str, int]]:
+def episode_schedule(
+    train: tuple[str, ...], counts: dict[str, int], iteration: int, envs_per_object: int, rotate_every: int, pool: int
+) -> list[tuple[str, int]]:
     """The global episode list of one iteration: (object, trajectory index), object-major.
 
     Env e of an object with pool size P = min(pool or B, B) replays index (w·E + e) mod P in rotation
@@ -169,7 +207,13 @@ def episode_schedule(train: tuple[str, ...], counts: dict[str, int], iteration: 
     return out
 
 
-def engine_batch(data: TrainingData, object_ids: dict[str, int], episodes: list[tuple[str, int]], mass: np.ndarray | float, friction: np.ndarray | float) -> dict[str, np.ndarray]:
+def engine_batch(
+    data: TrainingData,
+    object_ids: dict[str, int],
+    episodes: list[tuple[str, int]],
+    mass: np.ndarray | float,
+    friction: np.ndarray | float,
+) -> dict[str, np.ndarray]:
     """The engine batch (docs/architecture.md) of (object, trajectory index) episodes; no plans yet."""
     n = len(episodes)
     return {
@@ -202,7 +246,9 @@ def pose_observation(palm_pose: np.ndarray, obj_pose: np.ndarray) -> np.ndarray:
         quat = pose[:, 3:7] * np.where(pose[:, 6:7] < 0.0, -1.0, 1.0)
         parts += [pose[:, :3], quat]
     if parts[0].shape[0] != parts[2].shape[0]:
-        raise ValueError(f"palm_pose and obj_pose: different episode counts {parts[0].shape[0]} and {parts[2].shape[0]}")
+        raise ValueError(
+            f"palm_pose and obj_pose: different episode counts {parts[0].shape[0]} and {parts[2].shape[0]}"
+        )
     return np.concatenate(parts, axis=1)
 
 
@@ -217,14 +263,27 @@ class Observed:
     settled: np.ndarray  # (N, 3) settled object positions: where each warped track is anchored (§2)
 
 
-def observe(engine: _native.Engine, data: TrainingData, object_ids: dict[str, int], episodes: list[tuple[str, int]], mass: np.ndarray | float, friction: np.ndarray | float, num_threads: int | None = None) -> Observed:
+def observe(
+    engine: _native.Engine,
+    data: TrainingData,
+    object_ids: dict[str, int],
+    episodes: list[tuple[str, int]],
+    mass: np.ndarray | float | None,
+    friction: np.ndarray | float | None,
+    num_threads: int | None = None,
+) -> Observed:
     """Reset + warm-up of `episodes` (engine.observe): the first half of an episode, shared by training,
     evaluation and the Gymnasium environment so that all three see and replay exactly the same thing.
+    `mass` / `friction` None: the engine's easy-track defaults (`engine_mod.easy_physics`).
 
     The engine keeps the world after each warm-up (its warm-up cache, `train.warmup_cache` entries), so
     `replay` of these episodes continues from it instead of simulating the reset and warm-up again, with
     bitwise the results of a rollout from scratch; an episode observed again (a later iteration of its
     rotation window) is not warmed up again either."""
+    if mass is None or friction is None:
+        default_mass, default_friction = engine_mod.easy_physics(engine)
+        mass = default_mass if mass is None else mass
+        friction = default_friction if friction is None else friction
     batch = engine_batch(data, object_ids, episodes, mass, friction)
     obs = engine.observe(batch, num_threads=num_threads)
     pose = pose_observation(obs["palm_pose0"], obs["obj_pose0"])
@@ -232,7 +291,9 @@ def observe(engine: _native.Engine, data: TrainingData, object_ids: dict[str, in
     return Observed(list(episodes), batch, pose, settled)
 
 
-def warp_plans(demo: Demo, actions: np.ndarray, object_pos: np.ndarray, reset_command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def warp_plans(
+    demo: Demo, actions: np.ndarray, object_pos: np.ndarray, reset_command: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(plans (N, L, 12), lengths (N,)): `dexwarp_rs.warp_plans` of the demo for N actions (method.md §2–3)."""
     return _native.warp_plans(
         demo.actions,
@@ -245,16 +306,29 @@ def warp_plans(demo: Demo, actions: np.ndarray, object_pos: np.ndarray, reset_co
     )
 
 
-def replay(engine: _native.Engine, demo: Demo, observed: Observed, actions: np.ndarray, num_threads: int | None = None, early_stop: bool = False) -> dict[str, Any]:
+def replay(
+    engine: _native.Engine,
+    demo: Demo,
+    observed: Observed,
+    actions: np.ndarray,
+    num_threads: int | None = None,
+    early_stop: bool = False,
+    record: bool = False,
+) -> dict[str, Any]:
     """The second half: warp the demo by `actions` (N, 12) ∈ [−1, 1] at the observed settled positions and
     replay the plans open loop (engine.rollout, from the worlds `observe` left in the engine's warm-up
     cache); the engine's result (success, held, status, ...). `early_stop`: the engine's early stop
-    (`train.early_stop`)."""
+    (`train.early_stop`); `record`: with every episode's trace (`trace_*`, `dexwarp render`)."""
     actions = np.asarray(actions, dtype=np.float64)
     if actions.shape != (len(observed.episodes), ACTION_DIM):
         raise ValueError(f"actions: expected shape ({len(observed.episodes)}, {ACTION_DIM}), got {actions.shape}")
     plans, lengths = warp_plans(demo, actions, observed.settled, observed.batch["reset_command"])
-    return engine.rollout(dict(observed.batch, plans=plans, lengths=lengths), early_stop=early_stop, num_threads=num_threads)
+    return engine.rollout(
+        dict(observed.batch, plans=plans, lengths=lengths),
+        record=np.ones(len(observed.episodes), dtype=bool) if record else None,
+        early_stop=early_stop,
+        num_threads=num_threads,
+    )
 
 
 def episode_reward(result: dict[str, np.ndarray], kind: str) -> np.ndarray:

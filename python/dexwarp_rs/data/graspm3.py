@@ -21,10 +21,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from .. import _native
+from ..core.engine import COMMAND_DIM
 
 # --- constants of the data (task-spec §7.1) -------------------------------------------------------------------
 GRASPM3_FRAMES = 70  # T: frames per trajectory (frame 0 = reset pose, frames 1..69 replayed), task-spec §7.1
-COMMAND_DIM = 12  # [x, y, z, roll, pitch, yaw, 6 finger targets], task-spec §7.1
 EULER_COLUMNS = slice(3, 6)  # roll, pitch, yaw columns of a 12-D command
 REQUIRED_TRAJECTORY_KEYS = ("grasp_seqs", "obj_rotmat", "obj_scale")
 # obj_rotmat is stored as float32; its measured orthonormality error is 0, so 1e-4 only absorbs float32 noise.
@@ -68,7 +68,7 @@ def continuous_euler_xyz(angles: np.ndarray) -> np.ndarray:
     return out
 
 
-def rotation_z(angle: np.ndarray) -> np.ndarray:
+def rotation_z(angle: np.ndarray | float) -> np.ndarray:
     """Rz(angle) for angles (...,) → (..., 3, 3)."""
     angle = np.asarray(angle, dtype=np.float64)
     c, s = np.cos(angle), np.sin(angle)
@@ -128,8 +128,9 @@ def load_trajectories(path: PathLike) -> Trajectories:
 
     seqs = _float_array(raw["grasp_seqs"], path, "grasp_seqs")
     if seqs.ndim != 3 or seqs.shape[1:] != (GRASPM3_FRAMES, COMMAND_DIM) or seqs.shape[0] == 0:
-        raise ValueError(f"{path}: 'grasp_seqs' must have shape (B >= 1, {GRASPM3_FRAMES}, {COMMAND_DIM}), "
-                         f"got {seqs.shape}")
+        raise ValueError(
+            f"{path}: 'grasp_seqs' must have shape (B >= 1, {GRASPM3_FRAMES}, {COMMAND_DIM}), got {seqs.shape}"
+        )
     count = seqs.shape[0]
     rot = _float_array(raw["obj_rotmat"], path, "obj_rotmat")
     if rot.shape != (count, 3, 3):
@@ -190,8 +191,7 @@ def canonical_yaw(grasp_seqs: np.ndarray) -> np.ndarray:
     return np.arctan2(seqs[:, 0, 0], seqs[:, 0, 1])
 
 
-def canonicalise(grasp_seqs: np.ndarray, obj_rotmat: np.ndarray, rewrap: bool = True
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def canonicalise(grasp_seqs: np.ndarray, obj_rotmat: np.ndarray, rewrap: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Trajectories as the challenge's demo filter replays them (task-spec §6 and §7.3).
 
     1. ``np.unwrap`` of the Euler columns along time (``unwrap_euler_batch_vectorized``);
@@ -246,8 +246,11 @@ def _check_seqs(grasp_seqs: np.ndarray) -> np.ndarray:
 
 # --- meshes ----------------------------------------------------------------------------------------------------
 class SurfaceLike(Protocol):
-    vertices: np.ndarray
-    faces: np.ndarray
+    @property
+    def vertices(self) -> np.ndarray: ...
+
+    @property
+    def faces(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -290,8 +293,7 @@ def load_meshdata(meshdata_dir: PathLike, code: str) -> MeshData:
     for piece_file in piece_files:
         surface = read_obj(piece_file)
         if surface.vertices.shape[0] < 4:
-            raise ValueError(f"{piece_file}: a convex piece needs at least 4 vertices, "
-                             f"got {surface.vertices.shape[0]}")
+            raise ValueError(f"{piece_file}: a convex piece needs at least 4 vertices, got {surface.vertices.shape[0]}")
         pieces.append(surface.vertices)
     surface = read_obj(folder / "decomposed.obj")
     if surface.faces.shape[0] == 0:
@@ -383,8 +385,7 @@ def surface_samples(mesh: SurfaceLike, n: int, seed: int | np.random.SeedSequenc
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3 or not len(faces):
-        raise ValueError(f"mesh: expected vertices (V, 3) and faces (F >= 1, 3), got {vertices.shape}, "
-                         f"{faces.shape}")
+        raise ValueError(f"mesh: expected vertices (V, 3) and faces (F >= 1, 3), got {vertices.shape}, {faces.shape}")
     areas = _face_areas(vertices, faces)
     total = areas.sum()
     if not np.isfinite(total) or total <= 0:
@@ -501,14 +502,18 @@ def load_labels(path: PathLike) -> ReplayLabels:
             raise ValueError(f"{where}: duplicate record for ({obj!r}, {idx})")
         seen.add((obj, idx))
         rise = _field(rec, "final_rise_m", (int, float), where, optional=True)
-        records.append(ReplayLabel(
-            object=obj, traj_index=idx, label=label,
-            first_success_frame=_field(rec, "first_success_frame", (int,), where, optional=True),
-            final_rise_m=None if rise is None else float(rise),
-            split=_field(rec, "split", (str,), where, optional=True),
-            replayed=_field(rec, "replayed", (bool,), where, optional=True),
-            canonical_angle_jump=_field(rec, "canonical_angle_jump", (bool,), where, optional=True),
-        ))
+        records.append(
+            ReplayLabel(
+                object=obj,
+                traj_index=idx,
+                label=label,
+                first_success_frame=_field(rec, "first_success_frame", (int,), where, optional=True),
+                final_rise_m=None if rise is None else float(rise),
+                split=_field(rec, "split", (str,), where, optional=True),
+                replayed=_field(rec, "replayed", (bool,), where, optional=True),
+                canonical_angle_jump=_field(rec, "canonical_angle_jump", (bool,), where, optional=True),
+            )
+        )
     return ReplayLabels(header if isinstance(header, dict) else {}, tuple(records), path)
 
 
@@ -546,12 +551,14 @@ def load_success_traces(path: PathLike) -> dict[tuple[str, int], SuccessTrace]:
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{where}.object_z_per_frame: not a list of numbers ({exc})") from exc
             if z.shape != (GRASPM3_FRAMES,) or not np.all(np.isfinite(z)):
-                raise ValueError(f"{where}.object_z_per_frame: expected {GRASPM3_FRAMES} finite numbers, "
-                                 f"got shape {z.shape}")
+                raise ValueError(
+                    f"{where}.object_z_per_frame: expected {GRASPM3_FRAMES} finite numbers, got shape {z.shape}"
+                )
             if (obj, idx) in traces:
                 raise ValueError(f"{where}: duplicate trace for ({obj!r}, {idx})")
             traces[(obj, idx)] = SuccessTrace(
-                object=obj, traj_index=idx,
+                object=obj,
+                traj_index=idx,
                 settled_z=float(_field(rec, "settled_z", (int, float), where)),
                 object_z=z,
                 first_success_frame=_field(rec, "first_success_frame", (int,), where),

@@ -19,9 +19,10 @@ import importlib.metadata
 import json
 import os
 import warnings
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -51,6 +52,11 @@ COACD_FIXED = {
     "merge": True,
 }
 _CACHE_FORMAT = "dexwarp-object-cache-v1"
+# The convex pieces of a mesh file must span at least this share of its bounding-box diagonal (prepare_mesh_file).
+MIN_PIECE_COVER = 0.5
+# Least convex-hull volume of a normalised mesh (diagonal 2): a 10 × 6 cm card 1 mm thick holds 0.03; a flat
+# sheet (one triangle, a plane) holds 0 and CoACD would thicken it into a slab that is not the file's object.
+MIN_HULL_VOLUME = 1e-4
 
 
 @dataclass(frozen=True)
@@ -74,8 +80,10 @@ class ObjectSet:
             dup = sorted({n for n in names if names.count(n) > 1})
             raise ValueError(f"names: duplicate object names {dup}")
         if len(self.pieces) != len(names) or len(self.surface_points) != len(names):
-            raise ValueError(f"pieces / surface_points: expected {len(names)} entries each, got "
-                             f"{len(self.pieces)} / {len(self.surface_points)}")
+            raise ValueError(
+                f"pieces / surface_points: expected {len(names)} entries each, got "
+                f"{len(self.pieces)} / {len(self.surface_points)}"
+            )
         pieces = []
         for name, obj_pieces in zip(names, self.pieces):
             if len(obj_pieces) == 0:
@@ -84,8 +92,9 @@ class ObjectSet:
             for k, piece in enumerate(obj_pieces):
                 arr = np.asarray(piece, dtype=np.float64)
                 if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] < 4 or not np.all(np.isfinite(arr)):
-                    raise ValueError(f"pieces[{name!r}][{k}]: expected finite (V >= 4, 3) vertices, got "
-                                     f"shape {arr.shape}")
+                    raise ValueError(
+                        f"pieces[{name!r}][{k}]: expected finite (V >= 4, 3) vertices, got shape {arr.shape}"
+                    )
                 checked.append(arr)
             pieces.append(tuple(checked))
         samples = []
@@ -111,11 +120,31 @@ class ObjectSet:
         except ValueError:
             raise KeyError(f"object {name!r} is not in this set ({self.source})") from None
 
+    @property
+    def scales(self) -> tuple[float | None, ...]:
+        """``file_scale``, always a tuple once the set is built (None entries: not from a mesh file)."""
+        return self.file_scale if self.file_scale is not None else (None,) * len(self.names)
+
+    @staticmethod
+    def concat(sets: Sequence[ObjectSet]) -> ObjectSet:
+        """The objects of ``sets`` in order, as one set (names must stay unique)."""
+        return ObjectSet(
+            tuple(n for s in sets for n in s.names),
+            tuple(p for s in sets for p in s.pieces),
+            tuple(x for s in sets for x in s.surface_points),
+            " + ".join(s.source for s in sets),
+            tuple(f for s in sets for f in s.scales),
+        )
+
     def subset(self, names: Iterable[str]) -> ObjectSet:
         idx = [self.index(n) for n in names]
-        return ObjectSet(tuple(self.names[i] for i in idx), tuple(self.pieces[i] for i in idx),
-                         tuple(self.surface_points[i] for i in idx), self.source,
-                         tuple(self.file_scale[i] for i in idx))  # type: ignore[index]
+        return ObjectSet(
+            tuple(self.names[i] for i in idx),
+            tuple(self.pieces[i] for i in idx),
+            tuple(self.surface_points[i] for i in idx),
+            self.source,
+            tuple(self.scales[i] for i in idx),
+        )
 
     def point_cloud(self, key: str | int, n: int = POLICY_POINTS, seed: int = 0, scale: float = 1.0) -> np.ndarray:
         """The policy's object cloud for object ``key`` (name or index): see ``point_cloud``."""
@@ -125,8 +154,10 @@ class ObjectSet:
     def register(self, engine: _native.Engine) -> list[int]:
         """Register every object with an engine (``engine.register_object(name, pieces, surface_points)``, in
         set order); returns the engine's ids."""
-        return [int(engine.register_object(name, list(pieces), pts))
-                for name, pieces, pts in zip(self.names, self.pieces, self.surface_points)]
+        return [
+            int(engine.register_object(name, list(pieces), pts))
+            for name, pieces, pts in zip(self.names, self.pieces, self.surface_points)
+        ]
 
 
 def point_cloud(samples: np.ndarray, n: int = POLICY_POINTS, seed: int = 0, scale: float = 1.0) -> np.ndarray:
@@ -152,8 +183,13 @@ def object_seed(seed: int, name: str) -> int:
 
 
 # --- GraspM3-layout folders --------------------------------------------------------------------------------------
-def from_graspm3(meshdata_dir: str | os.PathLike[str], names: Sequence[str] | None = None,
-                 n_samples: int = DEFAULT_SAMPLES, seed: int = 0, source: str | None = None) -> ObjectSet:
+def from_graspm3(
+    meshdata_dir: str | os.PathLike[str],
+    names: Sequence[str] | None = None,
+    n_samples: int = DEFAULT_SAMPLES,
+    seed: int = 0,
+    source: str | None = None,
+) -> ObjectSet:
     """Objects from a GraspM3-layout meshdata folder (``<name>/coacd/`` per object; see
     ``graspm3.load_meshdata``). ``names=None`` takes every object folder, sorted. Surface samples are drawn on
     ``decomposed.obj``."""
@@ -177,8 +213,10 @@ def builtin(names: Sequence[str] | None = None, n_samples: int = DEFAULT_SAMPLES
     their reset poses, scales and rotations are in ``assets/objects/episodes``)."""
     folder = paths.assets_dir() / "objects" / "meshdata"
     if not folder.is_dir():
-        raise FileNotFoundError(f"{folder}: built-in objects are missing; generate them with "
-                                "`python -m dexwarp_rs.data.shapes --out assets/objects`")
+        raise FileNotFoundError(
+            f"{folder}: built-in objects are missing; generate them with "
+            "`python -m dexwarp_rs.data.shapes --out assets/objects`"
+        )
     return from_graspm3(folder, names, n_samples, seed, source=f"built-in shapes ({folder})")
 
 
@@ -202,9 +240,14 @@ def normalise(vertices: np.ndarray) -> tuple[np.ndarray, float]:
     return (v - 0.5 * (lo + hi)) / file_scale, file_scale
 
 
-def decompose(vertices: np.ndarray, faces: np.ndarray, threshold: float = COACD_THRESHOLD,
-              max_pieces: int = COACD_MAX_PIECES, seed: int = COACD_SEED,
-              fixed: dict[str, Any] | None = None) -> tuple[np.ndarray, ...]:
+def decompose(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    threshold: float = COACD_THRESHOLD,
+    max_pieces: int = COACD_MAX_PIECES,
+    seed: int = COACD_SEED,
+    fixed: dict[str, Any] | None = None,
+) -> tuple[np.ndarray, ...]:
     """Convex decomposition with CoACD; each piece is returned as the vertices of its convex hull, in CoACD's
     output order (GraspM3's pieces are CoACD's order too). ``fixed`` overrides entries of ``COACD_FIXED``."""
     import coacd
@@ -217,8 +260,7 @@ def decompose(vertices: np.ndarray, faces: np.ndarray, threshold: float = COACD_
     coacd.set_log_level("error")
     params = {**COACD_FIXED, **(fixed or {})}
     mesh = coacd.Mesh(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int32))
-    parts = coacd.run_coacd(mesh, threshold=float(threshold), max_convex_hull=int(max_pieces), seed=int(seed),
-                            **params)
+    parts = coacd.run_coacd(mesh, threshold=float(threshold), max_convex_hull=int(max_pieces), seed=int(seed), **params)
     pieces = []
     for part_vertices, _ in parts:
         pts = np.asarray(part_vertices, dtype=np.float64)
@@ -232,6 +274,15 @@ def decompose(vertices: np.ndarray, faces: np.ndarray, threshold: float = COACD_
     if not pieces:
         raise ValueError("CoACD returned no usable convex piece")
     return tuple(pieces)
+
+
+def _hull_volume(vertices: np.ndarray) -> float:
+    from scipy.spatial import ConvexHull
+
+    try:
+        return float(ConvexHull(vertices).volume)
+    except Exception:  # qhull: coplanar or too few points
+        return 0.0
 
 
 def _cache_key(file_bytes: bytes, params: dict[str, Any]) -> str:
@@ -249,9 +300,11 @@ def _load_cached(path: Path) -> _Prepared | None:
             sizes = z["piece_sizes"]
             flat = z["piece_vertices"]
             split = np.split(flat, np.cumsum(sizes)[:-1])
-            return _Prepared(tuple(np.array(p) for p in split),
-                             graspm3.Surface(np.array(z["surface_vertices"]), np.array(z["surface_faces"])),
-                             float(z["file_scale"]))
+            return _Prepared(
+                tuple(np.array(p) for p in split),
+                graspm3.Surface(np.array(z["surface_vertices"]), np.array(z["surface_faces"])),
+                float(z["file_scale"]),
+            )
     except Exception as exc:  # corrupt / partial cache entry: recompute it
         warnings.warn(f"{path}: ignoring unreadable cache entry ({exc})", stacklevel=3)
         return None
@@ -260,10 +313,14 @@ def _load_cached(path: Path) -> _Prepared | None:
 def _store_cached(path: Path, prepared: _Prepared) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-    np.savez(tmp, piece_vertices=np.concatenate(prepared.pieces),
-             piece_sizes=np.array([len(p) for p in prepared.pieces], dtype=np.int64),
-             surface_vertices=prepared.surface.vertices, surface_faces=prepared.surface.faces,
-             file_scale=np.float64(prepared.file_scale))
+    np.savez(
+        tmp,
+        piece_vertices=np.concatenate(prepared.pieces),
+        piece_sizes=np.array([len(p) for p in prepared.pieces], dtype=np.int64),
+        surface_vertices=prepared.surface.vertices,
+        surface_faces=prepared.surface.faces,
+        file_scale=np.float64(prepared.file_scale),
+    )
     os.replace(tmp, path)  # atomic: a concurrent reader sees the old file or the whole new one
 
 
@@ -287,12 +344,20 @@ def load_mesh_file(path: str | os.PathLike[str]) -> graspm3.Surface:
     return graspm3.Surface(vertices, faces)
 
 
-def prepare_mesh_file(path: str | os.PathLike[str], cache_dir: str | os.PathLike[str] | None = None,
-                      threshold: float = COACD_THRESHOLD, max_pieces: int = COACD_MAX_PIECES,
-                      seed: int = COACD_SEED) -> tuple[tuple[np.ndarray, ...], graspm3.Surface, float]:
+def prepare_mesh_file(
+    path: str | os.PathLike[str],
+    cache_dir: str | os.PathLike[str] | None = None,
+    threshold: float = COACD_THRESHOLD,
+    max_pieces: int = COACD_MAX_PIECES,
+    seed: int = COACD_SEED,
+) -> tuple[tuple[np.ndarray, ...], graspm3.Surface, float]:
     """Normalise and decompose one mesh file: (pieces, normalised surface, file_scale). The result is cached
     in ``<cache_dir>/objects/<sha256>.npz``, the hash covering the file's bytes, the CoACD parameters and the
-    coacd / trimesh versions; a cached result is returned without reading the mesh or running CoACD."""
+    coacd / trimesh versions; a cached result is returned without reading the mesh or running CoACD.
+
+    An open surface (not watertight) is closed by CoACD's manifold pre-pass (``preprocess_mode`` "auto"); a
+    file is refused, with a ``ValueError`` naming it, when it cannot be read, has no triangles, encloses no
+    volume (flat), or when CoACD fails or its pieces miss much of the mesh (``MIN_PIECE_COVER``)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: mesh file does not exist")
@@ -304,19 +369,41 @@ def prepare_mesh_file(path: str | os.PathLike[str], cache_dir: str | os.PathLike
         if cached is not None:
             return cached.pieces, cached.surface, cached.file_scale
     surface = load_mesh_file(path)
-    vertices, file_scale = normalise(surface.vertices)
     try:
+        vertices, file_scale = normalise(surface.vertices)
+        volume = _hull_volume(vertices)
+        if volume < MIN_HULL_VOLUME:
+            raise ValueError(
+                f"the mesh encloses no volume (its convex hull holds {volume:.2g} normalised units³): "
+                "it is flat or degenerate, and a grasped object must be a solid"
+            )
         pieces = decompose(vertices, surface.faces, threshold, max_pieces, seed)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from exc
+    except RuntimeError as exc:  # CoACD's own failures on a mesh it cannot take
+        raise ValueError(f"{path}: CoACD could not decompose it ({exc})") from exc
+    # A surface CoACD cannot close (open, self-intersecting in a way its manifold pass does not repair) gives
+    # pieces that miss much of the object: the engine would simulate another shape than the file's.
+    covered = np.ptp(np.concatenate(pieces), axis=0)
+    extent = np.ptp(vertices, axis=0)
+    if np.linalg.norm(covered) < MIN_PIECE_COVER * np.linalg.norm(extent):
+        raise ValueError(
+            f"{path}: CoACD's convex pieces span only {np.linalg.norm(covered) / np.linalg.norm(extent):.0%} "
+            "of the mesh's bounding box; is it a closed (watertight) surface?"
+        )
     prepared = _Prepared(pieces, graspm3.Surface(vertices, surface.faces), file_scale)
     _store_cached(entry, prepared)
     return prepared.pieces, prepared.surface, prepared.file_scale
 
 
-def from_mesh_files(mesh_paths: Sequence[str | os.PathLike[str]], cache_dir: str | os.PathLike[str] | None = None,
-                    threshold: float = COACD_THRESHOLD, max_pieces: int = COACD_MAX_PIECES,
-                    n_samples: int = DEFAULT_SAMPLES, seed: int = 0) -> ObjectSet:
+def from_mesh_files(
+    mesh_paths: Sequence[str | os.PathLike[str]],
+    cache_dir: str | os.PathLike[str] | None = None,
+    threshold: float = COACD_THRESHOLD,
+    max_pieces: int = COACD_MAX_PIECES,
+    n_samples: int = DEFAULT_SAMPLES,
+    seed: int = 0,
+) -> ObjectSet:
     """Objects from mesh files (named by file stem), normalised like GraspM3 and decomposed with CoACD
     (``threshold`` = concavity threshold, ``max_pieces`` = most convex pieces per object). Decompositions are
     cached (``prepare_mesh_file``; default cache ``paths.cache_dir()``). Surface samples are drawn on the
@@ -332,8 +419,11 @@ def from_mesh_files(mesh_paths: Sequence[str | os.PathLike[str]], cache_dir: str
             raise ValueError(f"mesh_paths: {first[name]} and {p} would both be named {name!r}")
         first[name] = p
         obj_pieces, surface, file_scale = prepare_mesh_file(p, cache_dir, threshold, max_pieces)
+        try:
+            samples.append(graspm3.surface_samples(surface, n_samples, object_seed(seed, name)))
+        except ValueError as exc:
+            raise ValueError(f"{p}: {exc}") from exc
         names.append(name)
         pieces.append(obj_pieces)
-        samples.append(graspm3.surface_samples(surface, n_samples, object_seed(seed, name)))
         scales.append(file_scale)
     return ObjectSet(tuple(names), tuple(pieces), tuple(samples), "mesh files", tuple(scales))

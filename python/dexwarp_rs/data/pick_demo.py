@@ -34,14 +34,28 @@ hash (``identity``) that checkpoints record.
 """
 
 
-def transfer_rank(engine: _native.Engine, run_config: str | None, meshdata: str | None, trajectories: str | None,
-                  episodes_per_object: int, mass: float, friction: float) -> Callable[[Demo], float]:
+def transfer_rank(
+    engine: _native.Engine,
+    run_config: str | None,
+    meshdata: str | None,
+    trajectories: str | None,
+    episodes_per_object: int,
+    mass: float,
+    friction: float,
+) -> Callable[[Demo], float]:
     """rank(demo) = the share of the no-warp replays of `demo` that succeed and hold on the training objects of
     a run config (its [train] objects and split; default: `dexwarp train`'s), trajectory indices
     0..episodes_per_object−1 of each: a demo meant for warping should already work beyond its own object."""
     tc = config.load_config(run_config).train
-    tdata = episodes.load_training_data(meshdata or tc.meshdata, trajectories or tc.trajectories, tc.objects,
-                                        tc.held_out, tc.held_out_count, tc.canonicalise, tc.split_seed)
+    tdata = episodes.load_training_data(
+        meshdata or tc.meshdata,
+        trajectories or tc.trajectories,
+        tc.objects,
+        tc.held_out,
+        tc.held_out_count,
+        tc.canonicalise,
+        tc.split_seed,
+    )
     ids = {n: i for i, n in enumerate(engine.object_names())}  # the candidates' objects are registered already
     new = [n for n in tdata.objects.names if n not in ids]
     if new:
@@ -58,21 +72,34 @@ def transfer_rank(engine: _native.Engine, run_config: str | None, meshdata: str 
 
 # --- CLI -------------------------------------------------------------------------------------------------------
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("pick-demo", help="replay candidate demonstrations and keep one the engine verifies",
-                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "pick-demo",
+        help="replay candidate demonstrations and keep one the engine verifies",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--hand", help="hand URDF (default: official URDF under $DEXWARP_DATA, else the built-in hand)")
     p.add_argument("--trajectories", help="GraspM3 trajectories folder (candidates = its trajectories)")
     p.add_argument("--meshdata", help="GraspM3 meshdata folder (with --trajectories)")
     p.add_argument("--objects", nargs="*", help="object names to draw candidates from (default: a bottle)")
     p.add_argument("--max-candidates", type=int, default=256)
     p.add_argument("--profile", default="physical", choices=("physical", "challenge"))
-    p.add_argument("--out", default=None, help="demo file to write (default: assets/demo/builtin_demo.json "
-                   "for the built-in objects, else ./demo.json)")
-    p.add_argument("--rank-by", choices=("lift", "transfer"), default="lift",
-                   help="which verified candidate to keep: the largest final lift, or the one whose no-warp replay "
-                   "succeeds most often on the training objects of --transfer-config (default: dexwarp train's)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="demo file to write (default: assets/demo/builtin_demo.json for the built-in objects, else ./demo.json)",
+    )
+    p.add_argument(
+        "--rank-by",
+        choices=("lift", "transfer"),
+        default="lift",
+        help="which verified candidate to keep: the largest final lift, or the one whose no-warp replay "
+        "succeeds most often on the training objects of --transfer-config (default: dexwarp train's)",
+    )
     p.add_argument("--transfer-config", metavar="TOML", help="run config whose [train] objects rank --rank-by transfer")
-    p.add_argument("--transfer-episodes", type=int, default=2, help="trajectory indices per object for --rank-by transfer")
+    p.add_argument(
+        "--transfer-episodes", type=int, default=2, help="trajectory indices per object for --rank-by transfer"
+    )
     p.add_argument("--json", dest="json_path", help="write the candidates' outcomes to this JSON file")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
@@ -88,12 +115,21 @@ def _graspm3_candidates(args: argparse.Namespace) -> tuple[list[Candidate], obje
         traj = graspm3.load_trajectories(Path(args.trajectories) / f"{name}.npy")
         traj = traj.canonicalised(rewrap=args.profile == "challenge")
         for b in range(len(traj)):
-            cands.append(Candidate(name, traj.grasp_seqs[b], float(traj.obj_scale[b]), traj.obj_rotmat[b],
-                                   f"GraspM3 {name} trajectory {b} (canonicalised)"))
+            cands.append(
+                Candidate(
+                    name,
+                    traj.grasp_seqs[b],
+                    float(traj.obj_scale[b]),
+                    traj.obj_rotmat[b],
+                    f"GraspM3 {name} trajectory {b} (canonicalised)",
+                )
+            )
     return cands[: args.max_candidates], objs
 
 
-def _builtin_candidates(args: argparse.Namespace) -> tuple[list[Candidate], objects.ObjectSet]:
+def _builtin_candidates(
+    args: argparse.Namespace, finger_upper: np.ndarray
+) -> tuple[list[Candidate], objects.ObjectSet]:
     objs = objects.builtin()
     names = args.objects or [n for n in objs.names if "bottle" in n][:1]
     objs = objs.subset(names)
@@ -103,11 +139,23 @@ def _builtin_candidates(args: argparse.Namespace) -> tuple[list[Candidate], obje
         for k in range(len(eps)):
             if not scripted.is_upright(eps.obj_rotmat[k]):
                 continue
-            seqs, grid = scripted.candidates(eps.reset_command[k], objs.surface_points[objs.index(name)],
-                                             float(eps.obj_scale[k]), eps.obj_rotmat[k])
+            seqs, grid = scripted.candidates(
+                eps.reset_command[k],
+                objs.surface_points[objs.index(name)],
+                float(eps.obj_scale[k]),
+                eps.obj_rotmat[k],
+                finger_upper=finger_upper,
+            )
             for seq, prm in zip(seqs, grid):
-                cands.append(Candidate(name, seq, float(eps.obj_scale[k]), eps.obj_rotmat[k],
-                                       f"scripted side grasp on built-in {name}, episode {k}, {prm}"))
+                cands.append(
+                    Candidate(
+                        name,
+                        seq,
+                        float(eps.obj_scale[k]),
+                        eps.obj_rotmat[k],
+                        f"scripted side grasp on built-in {name}, episode {k}, {prm}",
+                    )
+                )
     return cands[: args.max_candidates], objs
 
 
@@ -116,27 +164,40 @@ def run(args: argparse.Namespace) -> int:
     use_graspm3 = args.trajectories is not None
     if use_graspm3 != (args.meshdata is not None):
         raise SystemExit("--trajectories and --meshdata go together")
-    cands, objs = _graspm3_candidates(args) if use_graspm3 else _builtin_candidates(args)
+    finger_upper = engine_mod.finger_limits(engine.describe_hand())[1]  # the limits of the hand simulated
+    cands, objs = _graspm3_candidates(args) if use_graspm3 else _builtin_candidates(args, finger_upper)
     ids = dict(zip(objs.names, objs.register(engine)))
     cfg = engine.task_config()
     mass, friction = cfg["object"]["default_mass"], cfg["object"]["default_friction"]
     print(f"hand: {hand_label}; profile {args.profile}; {len(cands)} candidates on {', '.join(objs.names)}")
     rank = None
     if args.rank_by == "transfer":
-        rank = transfer_rank(engine, args.transfer_config, args.meshdata, args.trajectories, args.transfer_episodes,
-                             mass, friction)
+        rank = transfer_rank(
+            engine, args.transfer_config, args.meshdata, args.trajectories, args.transfer_episodes, mass, friction
+        )
     demo, outcomes = pick(engine, ids, cands, hand_label, args.profile, mass, friction, not args.no_progress, rank)
     if args.json_path:
-        Path(args.json_path).write_text(json.dumps({"kept": demo.source if demo else None, "candidates": [
-            {"source": c.source, **o} for c, o in zip(cands, outcomes)]}, indent=1))
+        Path(args.json_path).write_text(
+            json.dumps(
+                {
+                    "kept": demo.source if demo else None,
+                    "candidates": [{"source": c.source, **o} for c, o in zip(cands, outcomes)],
+                },
+                indent=1,
+            )
+        )
     if demo is None:
         best = max(outcomes, key=lambda o: o["max_lift_m"])
-        raise SystemExit(f"pick-demo: none of the {len(cands)} candidates lifted and held its object (best max "
-                         f"lift {best['max_lift_m']:.3f} m); try other objects, trajectories or --max-candidates")
+        raise SystemExit(
+            f"pick-demo: none of the {len(cands)} candidates lifted and held its object (best max "
+            f"lift {best['max_lift_m']:.3f} m); try other objects, trajectories or --max-candidates"
+        )
     out = Path(args.out) if args.out else (builtin_demo_path() if not use_graspm3 else Path("demo.json"))
     demo.save(out)
     v = demo.verification
     ranked = f"; no-warp success on the transfer objects {v['rank']:.3f}" if "rank" in v else ""
-    print(f"kept: {demo.source}\n  verified {v['verified']}/{v['candidates']} candidates; lift onset t_l = "
-          f"{demo.lift_onset}; final lift {v['final_lift_m']:.3f} m{ranked}\n  wrote {out}")
+    print(
+        f"kept: {demo.source}\n  verified {v['verified']}/{v['candidates']} candidates; lift onset t_l = "
+        f"{demo.lift_onset}; final lift {v['final_lift_m']:.3f} m{ranked}\n  wrote {out}"
+    )
     return 0

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _native
+from ..core import engine as engine_mod
 from . import shapes
 
 # Frames of GraspM3's phase structure (task-spec §7.2 "Phase structure").
@@ -32,9 +33,9 @@ STANDOFF = 0.05  # m: approach pause this far back from the grasp pose along the
 PALM_FRONT_X = -0.0016 + 0.0187 / 2  # m: the palm face, in base-link x
 FINGER_ROOT_Z = 0.098  # m: MCP joints at z ≈ 0.093–0.103 in the base link
 # Closed finger targets (rad): GraspM3 frame-69 means are thumb_yaw 1.26, thumb_pitch 0.38, fingers 0.42–0.70;
-# a power grasp closes the four fingers further, to a fraction of their 1.60 rad limit.
+# a power grasp closes the four fingers further, to a fraction of their upper joint limits (the hand's own,
+# engine_mod.finger_limits: 1.36, 0.58 and 1.60 rad for the O6, o6-hand.md).
 OPEN_FINGERS = np.array(shapes.OPEN_FINGERS)  # GraspM3 frame-0 means (task-spec §7.2)
-FINGER_UPPER = np.array([1.36, 0.58, 1.60, 1.60, 1.60, 1.60])  # joint limits (o6-hand.md)
 TABLE_TOP_Z = 0.6  # task-spec §2
 WRIST_OFFSET = np.array([0.0, 0.0, TABLE_TOP_Z + shapes.WRIST_Z_OFFSET])  # c = (0, 0, 0.6025), task-spec §2
 
@@ -51,8 +52,7 @@ class GraspParams:
 
 
 DEFAULT_GRID = tuple(
-    GraspParams(g, a, t, c)
-    for g, a, t, c in itertools.product((0.0, 0.01), (0.6, 0.9, 1.15), (1, -1), (0.7, 1.0))
+    GraspParams(g, a, t, c) for g, a, t, c in itertools.product((0.0, 0.01), (0.6, 0.9, 1.15), (1, -1), (0.7, 1.0))
 )
 
 
@@ -72,13 +72,23 @@ def grasp_rotation(approach_xy: np.ndarray, thumb: int) -> np.ndarray:
     return np.stack([x, y, z], axis=1)
 
 
-def candidate(reset_command: np.ndarray, surface_points: np.ndarray, scale: float, rotation: np.ndarray,
-              params: GraspParams) -> np.ndarray:
-    """One 70-frame candidate (FRAMES, 12) in the trajectory frame (origin on the table top below the object)."""
+def candidate(
+    reset_command: np.ndarray,
+    surface_points: np.ndarray,
+    scale: float,
+    rotation: np.ndarray,
+    params: GraspParams,
+    finger_upper: np.ndarray | None = None,
+) -> np.ndarray:
+    """One 70-frame candidate (FRAMES, 12) in the trajectory frame (origin on the table top below the object).
+    ``finger_upper`` (6,): the upper limits of the finger commands (``engine_mod.finger_limits`` of the hand
+    the candidate is for; None = of the default hand)."""
+    upper = engine_mod.finger_limits()[1] if finger_upper is None else np.asarray(finger_upper, dtype=np.float64)
+    if upper.shape != (engine_mod.COMMAND_DIM - engine_mod.WRIST_COMMANDS,):
+        raise ValueError(f"finger_upper: expected shape (6,), got {upper.shape}")
     reset = np.asarray(reset_command, dtype=np.float64)
     pts = (np.asarray(surface_points, dtype=np.float64) @ np.asarray(rotation, dtype=np.float64).T) * scale
     min_z = pts[:, 2].min()
-    centre_z = -min_z  # settled object origin height above the table top (task-spec §2)
     top = pts[:, 2].max() - min_z
     palm0 = reset[:3] + WRIST_OFFSET - np.array([0.0, 0.0, TABLE_TOP_Z])  # base origin, trajectory frame
     approach = palm0[:2] if np.linalg.norm(palm0[:2]) > 1e-6 else np.array([0.0, 1.0])
@@ -96,10 +106,9 @@ def candidate(reset_command: np.ndarray, surface_points: np.ndarray, scale: floa
 
     reset_angles = reset[3:6]
     grasp_angles = _native.nearest_euler_xyz(_native.matrix_to_euler_xyz(rot), reset_angles)
-    closed = np.minimum(OPEN_FINGERS + params.closure * FINGER_UPPER, FINGER_UPPER)
-    closed[1] = min(closed[1], FINGER_UPPER[1])
+    closed = np.minimum(OPEN_FINGERS + params.closure * upper, upper)
 
-    seq = np.empty((FRAMES, 12))
+    seq = np.empty((FRAMES, engine_mod.COMMAND_DIM))
     seq[0] = reset
     open_fingers = reset[6:12]
     for t in range(1, FRAMES):
@@ -130,7 +139,14 @@ def candidate(reset_command: np.ndarray, surface_points: np.ndarray, scale: floa
     return seq
 
 
-def candidates(reset_command: np.ndarray, surface_points: np.ndarray, scale: float, rotation: np.ndarray,
-               grid: tuple[GraspParams, ...] = DEFAULT_GRID) -> tuple[np.ndarray, tuple[GraspParams, ...]]:
-    """All grid candidates, stacked (len(grid), FRAMES, 12), and their parameters."""
-    return np.stack([candidate(reset_command, surface_points, scale, rotation, p) for p in grid]), grid
+def candidates(
+    reset_command: np.ndarray,
+    surface_points: np.ndarray,
+    scale: float,
+    rotation: np.ndarray,
+    grid: tuple[GraspParams, ...] = DEFAULT_GRID,
+    finger_upper: np.ndarray | None = None,
+) -> tuple[np.ndarray, tuple[GraspParams, ...]]:
+    """All grid candidates, stacked (len(grid), FRAMES, 12), and their parameters (``finger_upper``: as
+    ``candidate``)."""
+    return np.stack([candidate(reset_command, surface_points, scale, rotation, p, finger_upper) for p in grid]), grid

@@ -10,6 +10,11 @@
   ``surface_distance`` (K,) for reference (see ``load_episodes``);
 * ``catalog.json`` and ``README.md``: what was made, with which command and seed.
 
+``mesh_objects`` gives any mesh file a user has the same treatment at run time (``dexwarp train --mesh``,
+``dexwarp eval --mesh``): the object (``objects.from_mesh_files``: normalised, CoACD pieces cached on disk,
+surface samples) and its episodes from the same generator (``object_episodes``), resting on its most stable
+face by default.
+
 Shapes: boxes, cylinders, a tumbler (frustum), spheres, capsules, bottles (body, shoulder, neck, cap), mugs (a
 hollow cup decomposed with CoACD plus a handle of convex tube segments), convex noisy blobs and star-shaped
 blobs (decomposed with CoACD), the blobs set on their most stable face. Physical sizes span a largest extent
@@ -27,16 +32,19 @@ import argparse
 import io
 import json
 import math
+import os
 import shutil
 import sys
 import zipfile
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..core import paths
+from ..core.engine import COMMAND_DIM
 from . import graspm3, objects
 
 DEFAULT_SEED = 0
@@ -161,10 +169,12 @@ def cylinder(diameter: float, height: float, rng: np.random.Generator, sections:
     return _single_convex(np.concatenate([ring(r, 0.0, sections), ring(r, height, sections)]))
 
 
-def frustum(bottom_diameter: float, top_diameter: float, height: float, rng: np.random.Generator,
-            sections: int = 24) -> Geometry:
-    return _single_convex(np.concatenate([ring(0.5 * bottom_diameter, 0.0, sections),
-                                          ring(0.5 * top_diameter, height, sections)]))
+def frustum(
+    bottom_diameter: float, top_diameter: float, height: float, rng: np.random.Generator, sections: int = 24
+) -> Geometry:
+    return _single_convex(
+        np.concatenate([ring(0.5 * bottom_diameter, 0.0, sections), ring(0.5 * top_diameter, height, sections)])
+    )
 
 
 def sphere(diameter: float, rng: np.random.Generator) -> Geometry:
@@ -172,8 +182,9 @@ def sphere(diameter: float, rng: np.random.Generator) -> Geometry:
     return Geometry(v * 0.5 * diameter, f, [v * 0.5 * diameter])
 
 
-def capsule(diameter: float, length: float, rng: np.random.Generator, sections: int = 16,
-            arc_steps: int = 5) -> Geometry:
+def capsule(
+    diameter: float, length: float, rng: np.random.Generator, sections: int = 16, arc_steps: int = 5
+) -> Geometry:
     """A cylinder with hemispherical ends, total length ``length`` along z."""
     r = 0.5 * diameter
     half = 0.5 * length - r
@@ -181,16 +192,24 @@ def capsule(diameter: float, length: float, rng: np.random.Generator, sections: 
         raise ValueError(f"capsule: length {length} is shorter than its diameter {diameter}")
     theta = np.linspace(-0.5 * math.pi, 0.5 * math.pi, 2 * arc_steps + 1)
     profile = [(0.0, -half - r)]
-    profile += [(r * math.cos(t), -half + r * math.sin(t)) for t in theta[1:arc_steps + 1]]
+    profile += [(r * math.cos(t), -half + r * math.sin(t)) for t in theta[1 : arc_steps + 1]]
     profile += [(r * math.cos(t), half + r * math.sin(t)) for t in theta[arc_steps:-1]]
     profile += [(0.0, half + r)]
     v, f = lathe(profile, sections)
     return Geometry(v, f, [v])
 
 
-def bottle(body_diameter: float, body_height: float, shoulder_height: float, neck_diameter: float,
-           neck_height: float, cap_diameter: float, cap_height: float, rng: np.random.Generator,
-           sections: int = 24) -> Geometry:
+def bottle(
+    body_diameter: float,
+    body_height: float,
+    shoulder_height: float,
+    neck_diameter: float,
+    neck_height: float,
+    cap_diameter: float,
+    cap_height: float,
+    rng: np.random.Generator,
+    sections: int = 24,
+) -> Geometry:
     """Body cylinder, a frustum shoulder, a neck and a cap (slightly wider than the neck): four exact convex
     slabs of one watertight lathe surface."""
     rb, rn, rc = 0.5 * body_diameter, 0.5 * neck_diameter, 0.5 * cap_diameter
@@ -203,9 +222,18 @@ def bottle(body_diameter: float, body_height: float, shoulder_height: float, nec
     return Geometry(v, f, slab_pieces(profile, sections))
 
 
-def mug(outer_diameter: float, height: float, wall: float, bottom: float, handle_radius: float,
-        handle_thickness: float, rng: np.random.Generator, sections: int = 24, handle_segments: int = 6,
-        handle_sides: int = 8) -> Geometry:
+def mug(
+    outer_diameter: float,
+    height: float,
+    wall: float,
+    bottom: float,
+    handle_radius: float,
+    handle_thickness: float,
+    rng: np.random.Generator,
+    sections: int = 24,
+    handle_segments: int = 6,
+    handle_sides: int = 8,
+) -> Geometry:
     """A hollow cup (decomposed by CoACD) with a C-shaped handle on its +x side (an arc of a tube in the xz
     plane, decomposed exactly into convex segments; its ends sit inside the cup wall)."""
     ro = 0.5 * outer_diameter
@@ -277,8 +305,9 @@ def blob_convex(axes: Sequence[float], noise: float, rng: np.random.Generator, p
     return Geometry(v, f, [v])
 
 
-def blob_star(radius: float, lobes: int, lobe_height: float, stretch: Sequence[float],
-              rng: np.random.Generator) -> Geometry:
+def blob_star(
+    radius: float, lobes: int, lobe_height: float, stretch: Sequence[float], rng: np.random.Generator
+) -> Geometry:
     """A star-shaped solid: radius(d) = radius·(1 + Σ_j h_j·max(0, d·u_j)⁶) on an icosphere, with ``lobes``
     random lobe directions u_j and heights h_j ∈ [0.6, 1]·``lobe_height``, then stretched per axis and set on
     its most stable face. It is non-convex between the lobes and decomposed with CoACD."""
@@ -315,40 +344,115 @@ BUILTIN_SHAPES: tuple[ShapeSpec, ...] = (
     ShapeSpec("cyl_puck_9", "cylinder", cylinder, {"diameter": 0.09, "height": 0.03}, FLAT, "lies flat"),
     ShapeSpec("cyl_jar_13", "cylinder", cylinder, {"diameter": 0.09, "height": 0.13}),
     ShapeSpec("cyl_spool_6", "cylinder", cylinder, {"diameter": 0.05, "height": 0.06}),
-    ShapeSpec("tumbler_10", "frustum", frustum,
-              {"bottom_diameter": 0.055, "top_diameter": 0.08, "height": 0.10}, FLAT,
-              "stands (a frustum on its side rests tilted)"),
+    ShapeSpec(
+        "tumbler_10",
+        "frustum",
+        frustum,
+        {"bottom_diameter": 0.055, "top_diameter": 0.08, "height": 0.10},
+        FLAT,
+        "stands (a frustum on its side rests tilted)",
+    ),
     ShapeSpec("ball_6", "sphere", sphere, {"diameter": 0.06}),
     ShapeSpec("ball_8", "sphere", sphere, {"diameter": 0.085}),
     ShapeSpec("ball_11", "sphere", sphere, {"diameter": 0.11}),
     ShapeSpec("capsule_10", "capsule", capsule, {"diameter": 0.04, "length": 0.10}, LYING),
     ShapeSpec("capsule_fat_14", "capsule", capsule, {"diameter": 0.06, "length": 0.14}, LYING),
     ShapeSpec("capsule_long_22", "capsule", capsule, {"diameter": 0.035, "length": 0.22}, LYING),
-    ShapeSpec("bottle", "bottle", bottle,
-              {"body_diameter": 0.065, "body_height": 0.13, "shoulder_height": 0.04, "neck_diameter": 0.028,
-               "neck_height": 0.025, "cap_diameter": 0.032, "cap_height": 0.015},
-              note="the project's demo object: a 0.5 l bottle, 6.5 cm wide, 21 cm tall"),
-    ShapeSpec("bottle_small", "bottle", bottle,
-              {"body_diameter": 0.045, "body_height": 0.09, "shoulder_height": 0.025, "neck_diameter": 0.02,
-               "neck_height": 0.02, "cap_diameter": 0.024, "cap_height": 0.012}),
-    ShapeSpec("bottle_wide", "bottle", bottle,
-              {"body_diameter": 0.08, "body_height": 0.15, "shoulder_height": 0.045, "neck_diameter": 0.035,
-               "neck_height": 0.03, "cap_diameter": 0.04, "cap_height": 0.015}),
-    ShapeSpec("mug", "mug", mug,
-              {"outer_diameter": 0.08, "height": 0.095, "wall": 0.005, "bottom": 0.008, "handle_radius": 0.03,
-               "handle_thickness": 0.012}, FLAT),
-    ShapeSpec("mug_tall", "mug", mug,
-              {"outer_diameter": 0.07, "height": 0.12, "wall": 0.005, "bottom": 0.008, "handle_radius": 0.035,
-               "handle_thickness": 0.012}, FLAT),
+    ShapeSpec(
+        "bottle",
+        "bottle",
+        bottle,
+        {
+            "body_diameter": 0.065,
+            "body_height": 0.13,
+            "shoulder_height": 0.04,
+            "neck_diameter": 0.028,
+            "neck_height": 0.025,
+            "cap_diameter": 0.032,
+            "cap_height": 0.015,
+        },
+        note="the project's demo object: a 0.5 l bottle, 6.5 cm wide, 21 cm tall",
+    ),
+    ShapeSpec(
+        "bottle_small",
+        "bottle",
+        bottle,
+        {
+            "body_diameter": 0.045,
+            "body_height": 0.09,
+            "shoulder_height": 0.025,
+            "neck_diameter": 0.02,
+            "neck_height": 0.02,
+            "cap_diameter": 0.024,
+            "cap_height": 0.012,
+        },
+    ),
+    ShapeSpec(
+        "bottle_wide",
+        "bottle",
+        bottle,
+        {
+            "body_diameter": 0.08,
+            "body_height": 0.15,
+            "shoulder_height": 0.045,
+            "neck_diameter": 0.035,
+            "neck_height": 0.03,
+            "cap_diameter": 0.04,
+            "cap_height": 0.015,
+        },
+    ),
+    ShapeSpec(
+        "mug",
+        "mug",
+        mug,
+        {
+            "outer_diameter": 0.08,
+            "height": 0.095,
+            "wall": 0.005,
+            "bottom": 0.008,
+            "handle_radius": 0.03,
+            "handle_thickness": 0.012,
+        },
+        FLAT,
+    ),
+    ShapeSpec(
+        "mug_tall",
+        "mug",
+        mug,
+        {
+            "outer_diameter": 0.07,
+            "height": 0.12,
+            "wall": 0.005,
+            "bottom": 0.008,
+            "handle_radius": 0.035,
+            "handle_thickness": 0.012,
+        },
+        FLAT,
+    ),
     ShapeSpec("blob_convex_7", "blob_convex", blob_convex, {"axes": (0.035, 0.03, 0.025), "noise": 0.12}, RESTING),
     ShapeSpec("blob_convex_11", "blob_convex", blob_convex, {"axes": (0.055, 0.04, 0.035), "noise": 0.15}, RESTING),
     ShapeSpec("blob_convex_16", "blob_convex", blob_convex, {"axes": (0.08, 0.045, 0.04), "noise": 0.15}, RESTING),
-    ShapeSpec("blob_star_9", "blob_star", blob_star,
-              {"radius": 0.028, "lobes": 5, "lobe_height": 0.7, "stretch": (1.0, 1.0, 0.9)}, RESTING),
-    ShapeSpec("blob_star_13", "blob_star", blob_star,
-              {"radius": 0.04, "lobes": 6, "lobe_height": 0.6, "stretch": (1.2, 1.0, 0.8)}, RESTING),
-    ShapeSpec("blob_star_19", "blob_star", blob_star,
-              {"radius": 0.05, "lobes": 4, "lobe_height": 0.9, "stretch": (1.3, 0.9, 0.8)}, RESTING),
+    ShapeSpec(
+        "blob_star_9",
+        "blob_star",
+        blob_star,
+        {"radius": 0.028, "lobes": 5, "lobe_height": 0.7, "stretch": (1.0, 1.0, 0.9)},
+        RESTING,
+    ),
+    ShapeSpec(
+        "blob_star_13",
+        "blob_star",
+        blob_star,
+        {"radius": 0.04, "lobes": 6, "lobe_height": 0.6, "stretch": (1.2, 1.0, 0.8)},
+        RESTING,
+    ),
+    ShapeSpec(
+        "blob_star_19",
+        "blob_star",
+        blob_star,
+        {"radius": 0.05, "lobes": 4, "lobe_height": 0.9, "stretch": (1.3, 0.9, 0.8)},
+        RESTING,
+    ),
 )
 
 
@@ -407,7 +511,7 @@ def _round(v: np.ndarray) -> np.ndarray:
 def obj_text(vertices: np.ndarray, faces: np.ndarray, name: str) -> str:
     # The header keeps the generator's name from when the shipped meshes were written (dexwarp_rs.shapes, now
     # dexwarp_rs.data.shapes): renaming it would rewrite every shipped OBJ for a comment.
-    lines = [f"# dexwarp built-in shape (dexwarp_rs.shapes), normalised frame", f"o {name}"]
+    lines = ["# dexwarp built-in shape (dexwarp_rs.shapes), normalised frame", f"o {name}"]
     lines += [f"v {x:.{OBJ_DECIMALS}f} {y:.{OBJ_DECIMALS}f} {z:.{OBJ_DECIMALS}f}" for x, y, z in vertices]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
     return "\n".join(lines) + "\n"
@@ -429,9 +533,16 @@ def urdf_text(n_pieces: int) -> str:
     parts = ['<robot name="root">', '  <link name="body">']
     for i in range(n_pieces):
         mesh = f'<mesh filename="coacd_convex_piece_{i}.obj" scale="1.0000E+00 1.0000E+00 1.0000E+00"/>'
-        parts += ["    <visual>", '      <origin xyz="0 0 0" rpy="0 0 0"/>', f"      <geometry>{mesh}</geometry>",
-                  "    </visual>", "    <collision>", '      <origin xyz="0 0 0" rpy="0 0 0"/>',
-                  f"      <geometry>{mesh}</geometry>", "    </collision>"]
+        parts += [
+            "    <visual>",
+            '      <origin xyz="0 0 0" rpy="0 0 0"/>',
+            f"      <geometry>{mesh}</geometry>",
+            "    </visual>",
+            "    <collision>",
+            '      <origin xyz="0 0 0" rpy="0 0 0"/>',
+            f"      <geometry>{mesh}</geometry>",
+            "    </collision>",
+        ]
     parts += ["  </link>", "</robot>"]
     return "\n".join(parts) + "\n"
 
@@ -465,8 +576,17 @@ def up_quota(ups: Sequence[str], count: int) -> list[str]:
 def hand_proxy_points(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """A few points on the O6 at a base pose (trajectory frame): wrist, palm centre and finger tips (the
     fingers run along base +z to ≈ 0.15 m, span y ≈ ±0.035, the thumb is on +y; o6-hand.md)."""
-    local = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.06], [0.0, 0.035, 0.10], [0.0, -0.035, 0.10],
-                      [0.0, 0.0, 0.15], [0.0, 0.03, 0.04], [0.03, 0.04, 0.08]])
+    local = np.array(
+        [
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.06],
+            [0.0, 0.035, 0.10],
+            [0.0, -0.035, 0.10],
+            [0.0, 0.0, 0.15],
+            [0.0, 0.03, 0.04],
+            [0.03, 0.04, 0.08],
+        ]
+    )
     return position + local @ rotation.T
 
 
@@ -487,31 +607,158 @@ class Episodes:
 
 
 def make_episodes(shape: BuiltShape, count: int = EPISODES_PER_OBJECT, seed: int = DEFAULT_SEED) -> Episodes:
-    """Reset poses for one object (see the module docstring for the rule)."""
-    rng = np.random.default_rng(objects.object_seed(seed, "episodes:" + shape.spec.name))
+    """Reset poses for one built-in object (see the module docstring for the rule)."""
     # The engine spawns from the samples objects.builtin() draws; use the same ones.
     samples = graspm3.surface_samples(shape.surface, SPAWN_SAMPLES, objects.object_seed(0, shape.spec.name))
-    ups = up_quota(shape.spec.ups, count)
-    order = rng.permutation(len(ups))
+    return object_episodes(shape.spec.name, samples, shape.scale, shape.spec.ups, count, seed)
+
+
+def object_episodes(
+    name: str,
+    samples: np.ndarray,
+    scale: float,
+    ups: Sequence[str] = ALL_UPS,
+    count: int = EPISODES_PER_OBJECT,
+    seed: int = DEFAULT_SEED,
+    base_rotation: np.ndarray | None = None,
+) -> Episodes:
+    """``count`` reset poses for object ``name`` (the module docstring's rule): ``samples`` are the surface
+    samples the engine spawns from (normalised frame), ``scale`` its ``obj_scale``, ``ups`` the mesh axes it may
+    rest on (in GraspM3's proportions), each rotation Rz(yaw) · up_rotation(up) · ``base_rotation`` (None: the
+    identity; ``stable_rotation`` sets an arbitrary mesh on its most stable face)."""
+    rng = np.random.default_rng(objects.object_seed(seed, "episodes:" + name))
+    samples = np.asarray(samples, dtype=np.float64)
+    up_list = up_quota(ups, count)
+    order = rng.permutation(len(up_list))
     commands, rotations, min_zs, distances = [], [], [], []
     for i in order:
         yaw = rng.uniform(-math.pi, math.pi)
-        rot = graspm3.rotation_z(yaw) @ up_rotation(ups[i])
-        min_z = float(graspm3.spawn_min_z(samples, rot, shape.scale))
+        rot = graspm3.rotation_z(yaw) @ up_rotation(up_list[i])
+        if base_rotation is not None:
+            rot = rot @ base_rotation
+        min_z = float(graspm3.spawn_min_z(samples, rot, scale))
         centre = np.array([0.0, 0.0, -min_z])  # settled object centre, trajectory frame (task-spec §2)
-        world = centre + (samples @ rot.T) * shape.scale
+        world = centre + (samples @ rot.T) * scale
         for _ in range(1000):
             cmd, dist = _reset_pose(rng, centre, world)
             if cmd is not None:
                 break
         else:
-            raise RuntimeError(f"{shape.spec.name}: no collision-free reset pose found")
+            raise RuntimeError(f"{name}: no collision-free reset pose found")
         commands.append(cmd)
         rotations.append(rot)
         min_zs.append(min_z)
         distances.append(dist)
-    return Episodes(shape.spec.name, np.asarray(commands), np.asarray(rotations),
-                    np.full(count, shape.scale), np.asarray(min_zs), np.asarray(distances))
+    return Episodes(
+        name,
+        np.asarray(commands),
+        np.asarray(rotations),
+        np.full(count, scale),
+        np.asarray(min_zs),
+        np.asarray(distances),
+    )
+
+
+def stable_rotation(pieces: Sequence[np.ndarray]) -> np.ndarray:
+    """The rotation that sets an object, given as its convex pieces (what the engine collides with), on its most
+    stable face (``trimesh.poses.compute_stable_poses`` of their hull about their volume-weighted centre of
+    mass). Unlike ``resting_rotation`` it needs no watertight surface: any mesh file's pieces will do."""
+    import trimesh
+
+    hulls = [trimesh.convex.convex_hull(np.asarray(p, dtype=np.float64)) for p in pieces]
+    volumes = np.array([h.volume for h in hulls])
+    centres = np.array([h.center_mass for h in hulls])
+    com = (volumes[:, None] * centres).sum(axis=0) / volumes.sum()
+    hull = trimesh.convex.convex_hull(np.concatenate([np.asarray(p, dtype=np.float64) for p in pieces]))
+    transforms, _ = trimesh.poses.compute_stable_poses(hull, center_mass=com)
+    return np.asarray(transforms[0][:3, :3], dtype=np.float64)
+
+
+# --- any mesh file ---------------------------------------------------------------------------------------------------
+# Largest extent [m] a mesh may have once scaled: the built-in shapes span 6–24 cm and GraspM3's 6–25 cm; outside
+# this range the units are wrong far more often than the object is meant (a file in mm read as m is 1000× too big).
+MESH_EXTENT_RANGE_M = (0.01, 0.5)
+MESH_UPS = ("stable", "all", *UP_AXES)  # how mesh objects rest (TrainConfig.mesh_up)
+
+
+@dataclass(frozen=True)
+class MeshObjects:
+    """Objects from mesh files (``mesh_objects``): the object set (in file order, named by stem), each
+    object's episodes, and the files."""
+
+    objects: objects.ObjectSet
+    episodes: dict[str, Episodes]
+    files: tuple[Path, ...]
+
+
+def add_mesh_arguments(p: argparse.ArgumentParser, section: str | None) -> None:
+    """``--mesh FILE`` / ``--mesh-scale M`` / ``--mesh-up UP``, as ``dexwarp train``, ``eval`` and ``render`` take
+    them. With a run-config ``section`` (``train``, ``evaluate``) ``--mesh`` is repeatable into ``args.meshes`` and
+    unset options leave the config's values; without one (``render``), one mesh in ``args.mesh``, scale 1, stable."""
+    where = f" ({section}.meshes; without --objects, the meshes only)" if section else ""
+    what = "a mesh file (OBJ, STL, PLY, GLB, ...) as an object named by its stem"
+    if section:
+        p.add_argument("--mesh", action="append", metavar="FILE", dest="meshes", help=f"{what}; repeatable{where}")
+    else:
+        p.add_argument("--mesh", metavar="FILE", help=f"{what}, with episodes generated as for the built-in shapes")
+    p.add_argument(
+        "--mesh-scale",
+        type=float,
+        default=None if section else 1.0,
+        metavar="M",
+        help="metres per mesh-file unit, e.g. 0.001 for millimetres (default 1"
+        + (f"; {section}.mesh_scale)" if section else ")"),
+    )
+    p.add_argument(
+        "--mesh-up",
+        default=None if section else "stable",
+        metavar="UP",
+        help="how meshes rest: stable (default), all (GraspM3's up axes) or an axis such as +z"
+        + (f" ({section}.mesh_up)" if section else ""),
+    )
+
+
+def mesh_objects(
+    mesh_paths: Sequence[str | os.PathLike[str]],
+    mesh_scale: float = 1.0,
+    up: str = "stable",
+    count: int = EPISODES_PER_OBJECT,
+    seed: int = DEFAULT_SEED,
+    cache_dir: str | os.PathLike[str] | None = None,
+) -> MeshObjects:
+    """Mesh files as objects with episodes, treated as the built-in shapes are: normalised and decomposed
+    (``objects.from_mesh_files``: CoACD, cached in ``cache_dir``, default ``paths.cache_dir()``), surface samples,
+    and ``count`` reset poses (``object_episodes``) at ``obj_scale`` = the file's own size × ``mesh_scale``
+    (metres per file unit), resting as ``up`` says: "stable" (its most stable face, ``stable_rotation``), "all"
+    (GraspM3's up axes) or one axis ("+z": as modelled). Errors name the file."""
+    if up not in MESH_UPS:
+        raise ValueError(f"mesh_up: {up!r} is not one of {list(MESH_UPS)}")
+    if not (math.isfinite(mesh_scale) and mesh_scale > 0):
+        raise ValueError(f"mesh_scale: must be positive and finite, got {mesh_scale!r}")
+    files = tuple(Path(p) for p in mesh_paths)
+    objs = objects.from_mesh_files(list(files), cache_dir=cache_dir)  # the engine's samples (seed 0)
+    episodes: dict[str, Episodes] = {}
+    file_scales = objs.file_scale or ()
+    for path, name, pieces, samples, file_scale in zip(
+        files, objs.names, objs.pieces, objs.surface_points, file_scales
+    ):
+        assert file_scale is not None  # from_mesh_files sets every one
+        scale = float(file_scale) * float(mesh_scale)
+        largest = float((samples.max(axis=0) - samples.min(axis=0)).max()) * scale
+        lo, hi = MESH_EXTENT_RANGE_M
+        if not lo <= largest <= hi:
+            raise ValueError(
+                f"{path}: its largest extent is {largest:.4g} m at mesh_scale {mesh_scale:g} (metres per "
+                f"file unit), outside the graspable {lo}–{hi} m; set mesh_scale (--mesh-scale), e.g. "
+                f"0.001 for a file in millimetres"
+            )
+        ups: tuple[str, ...] = ALL_UPS if up == "all" else ("+z",) if up == "stable" else (up,)
+        base = stable_rotation(pieces) if up == "stable" else None
+        try:
+            episodes[name] = object_episodes(name, samples, scale, ups, count, seed, base)
+        except RuntimeError as exc:
+            raise ValueError(f"{path}: {exc} (is the object too large for the hand?)") from None
+    return MeshObjects(objs, episodes, files)
 
 
 def _reset_pose(rng: np.random.Generator, centre: np.ndarray, surface: np.ndarray) -> tuple[np.ndarray | None, float]:
@@ -539,6 +786,7 @@ def _reset_pose(rng: np.random.Generator, centre: np.ndarray, surface: np.ndarra
 def _distance_along_ray(origin: np.ndarray, direction: np.ndarray, points: np.ndarray, target: float) -> float:
     """The outermost t ≥ 0 with min‖origin + t·direction − points‖ = target. Beyond the points' extent along
     the ray the distance only grows, so scan outward on a 1 mm grid and bisect the last crossing."""
+
     def dist(t: float) -> float:
         return float(np.min(np.linalg.norm(points - (origin + t * direction), axis=1)))
 
@@ -566,8 +814,9 @@ def episodes_npz_bytes(episodes: Episodes) -> bytes:
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for key in EPISODE_KEYS:
             arr = io.BytesIO()
-            np.lib.format.write_array(arr, np.ascontiguousarray(getattr(episodes, key), dtype=np.float64),
-                                      allow_pickle=False)
+            np.lib.format.write_array(
+                arr, np.ascontiguousarray(getattr(episodes, key), dtype=np.float64), allow_pickle=False
+            )
             info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
@@ -597,12 +846,18 @@ def load_episodes(path: str | Path) -> Episodes:
                 raise ValueError(f"{path}: {key!r} has non-finite values")
             arrays[key] = arr
     k = arrays["reset_command"].shape[0] if arrays["reset_command"].ndim == 2 else -1
-    expect = {"reset_command": (k, graspm3.COMMAND_DIM), "obj_rotmat": (k, 3, 3), "obj_scale": (k,), "min_z": (k,),
-              "surface_distance": (k,)}
+    expect = {
+        "reset_command": (k, COMMAND_DIM),
+        "obj_rotmat": (k, 3, 3),
+        "obj_scale": (k,),
+        "min_z": (k,),
+        "surface_distance": (k,),
+    }
     for key, shape in expect.items():
         if k < 1 or arrays[key].shape != shape:
-            raise ValueError(f"{path}: {key!r} must have shape {shape if k >= 1 else '(K >= 1, 12)'}, "
-                             f"got {arrays[key].shape}")
+            raise ValueError(
+                f"{path}: {key!r} must have shape {shape if k >= 1 else '(K >= 1, 12)'}, got {arrays[key].shape}"
+            )
     graspm3._check_rotations(arrays["obj_rotmat"], f"{path}: 'obj_rotmat'")
     if np.any(arrays["obj_scale"] <= 0):
         raise ValueError(f"{path}: 'obj_scale' must be > 0")
@@ -632,8 +887,13 @@ def catalog_entry(shape: BuiltShape, episodes: Episodes) -> dict[str, Any]:
     }
 
 
-def generate(out: str | Path, seed: int = DEFAULT_SEED, names: Sequence[str] | None = None,
-             count: int = EPISODES_PER_OBJECT, log: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+def generate(
+    out: str | Path,
+    seed: int = DEFAULT_SEED,
+    names: Sequence[str] | None = None,
+    count: int = EPISODES_PER_OBJECT,
+    log: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
     """Write the built-in objects (all, or ``names``) into ``out``. Writing the whole set replaces
     ``out/meshdata`` and ``out/episodes`` (so removed shapes disappear) and rewrites catalog.json and README.md."""
     out = Path(out)
@@ -656,11 +916,14 @@ def generate(out: str | Path, seed: int = DEFAULT_SEED, names: Sequence[str] | N
         entry = catalog_entry(shape, episodes)
         entries.append(entry)
         if log:
-            log(f"{spec.name:18s} {spec.kind:12s} largest extent {entry['largest_extent_m'] * 100:5.1f} cm, "
-                f"{entry['pieces']:2d} pieces")
+            log(
+                f"{spec.name:18s} {spec.kind:12s} largest extent {entry['largest_extent_m'] * 100:5.1f} cm, "
+                f"{entry['pieces']:2d} pieces"
+            )
     if names is None:
-        (out / "catalog.json").write_text(json.dumps({"seed": seed, "episodes_per_object": count,
-                                                      "objects": entries}, indent=1) + "\n")
+        (out / "catalog.json").write_text(
+            json.dumps({"seed": seed, "episodes_per_object": count, "objects": entries}, indent=1) + "\n"
+        )
         (out / "README.md").write_text(readme_text(entries, seed, count))
     return entries
 
@@ -668,7 +931,9 @@ def generate(out: str | Path, seed: int = DEFAULT_SEED, names: Sequence[str] | N
 def readme_text(entries: list[dict[str, Any]], seed: int, count: int) -> str:
     rows = "\n".join(
         f"| `{e['name']}` | {e['kind']} | {' × '.join(f'{x * 100:.1f}' for x in e['extents_m'])} | "
-        f"{e['obj_scale']:.4f} | {e['pieces']} | {' '.join(e['up_axes'])} | {e['note']} |" for e in entries)
+        f"{e['obj_scale']:.4f} | {e['pieces']} | {' '.join(e['up_axes'])} | {e['note']} |"
+        for e in entries
+    )
     return f"""# Built-in objects
 
 Generated by `python -m dexwarp_rs.data.shapes --out assets/objects --seed {seed}` (module
@@ -700,8 +965,9 @@ demo object.
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m dexwarp_rs.data.shapes",
-                                     description="Generate dexwarp's built-in objects and their episodes.")
+    parser = argparse.ArgumentParser(
+        prog="python -m dexwarp_rs.data.shapes", description="Generate dexwarp's built-in objects and their episodes."
+    )
     parser.add_argument("--out", required=True, type=Path, help="output folder (assets/objects)")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
     parser.add_argument("--episodes", type=int, default=EPISODES_PER_OBJECT, help="episodes per object")

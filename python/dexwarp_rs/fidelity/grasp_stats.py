@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from dexwarp_rs._native import NUM_COMMANDS, NUM_JOINTS, NUM_WRIST_COMMANDS
+
 GRASP_FRAME = 34
 SETTLE_FRAME = 40
 END_FRAME = 69
@@ -50,9 +52,9 @@ HELD_DROP_M = 0.2
 LATE_SLIP_M = 0.02
 IN_CONTACT_GAP_RAD = 0.01
 HAND_ROOT = (0.0, 0.0, 0.6)
-NUM_DOFS = 17
-NUM_TARGETS = 12
-NUM_WRIST = 6
+NUM_DOFS = NUM_JOINTS
+NUM_TARGETS = NUM_COMMANDS
+NUM_WRIST = NUM_WRIST_COMMANDS
 
 STATE_ARRAYS = {"dof_pos": NUM_DOFS, "target": NUM_TARGETS, "obj_pos": 3, "obj_quat": 4}
 
@@ -111,7 +113,8 @@ def check_states(arrays: Mapping[str, Any], where: str = "states") -> dict[str, 
     """The arrays this module reads, validated and as float64: ``dof_pos``, ``target``, ``obj_pos``, ``obj_quat``
     (N, T >= 70, ·) and ``target_dof`` (12,) integer DOF indices. ``where`` names the source in errors."""
     out: dict[str, np.ndarray] = {}
-    n = t = None
+    n: int | None = None
+    t = 0
     for key, width in STATE_ARRAYS.items():
         if key not in arrays:
             raise ValueError(f"{where}: missing array {key!r} (has {sorted(map(str, arrays))})")
@@ -162,8 +165,9 @@ def hand_base_pose(dof_pos: np.ndarray, hand_root: Sequence[float] = HAND_ROOT) 
     return q[..., 0:3] + np.asarray(hand_root, dtype=np.float64), euler_xyz_to_matrix(q[..., 3:6])
 
 
-def object_in_hand(states: Mapping[str, np.ndarray], hand_root: Sequence[float] = HAND_ROOT
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def object_in_hand(
+    states: Mapping[str, np.ndarray], hand_root: Sequence[float] = HAND_ROOT
+) -> tuple[np.ndarray, np.ndarray]:
     """The object's position (N, T, 3) and rotation (N, T, 3, 3) in the hand base frame."""
     p, r = hand_base_pose(states["dof_pos"], hand_root)
     d = np.asarray(states["obj_pos"], dtype=np.float64) - p
@@ -201,8 +205,9 @@ def per_episode(states: Mapping[str, Any], hand_root: Sequence[float] = HAND_ROO
         gap_g = gap[:, g]
         contact = gap_g > IN_CONTACT_GAP_RAD
         n_contact = contact.sum(axis=1)
-        in_contact = np.where(n_contact > 0, np.where(contact, gap_g, 0.0).sum(axis=1) / np.maximum(n_contact, 1),
-                              np.nan)
+        in_contact = np.where(
+            n_contact > 0, np.where(contact, gap_g, 0.0).sum(axis=1) / np.maximum(n_contact, 1), np.nan
+        )
         in_contact[~np.all(np.isfinite(gap_g), axis=1)] = np.nan
         late_z = np.abs(rel_z[:, e] - rel_z[:, st])
         late_3d = np.linalg.norm(p_h[:, e] - p_h[:, st], axis=-1)
@@ -255,7 +260,8 @@ def summarize(ep: Mapping[str, np.ndarray]) -> dict[str, Any]:
     late_3d, _ = _share(ep["late_slip_3d_m"], LATE_SLIP_M)
     pooled = np.asarray(ep["gap_pooled_rad_34"], dtype=np.float64)
     out: dict[str, Any] = {
-        "episodes": int(held.size), "held": int(held.sum()),
+        "episodes": int(held.size),
+        "held": int(held.sum()),
         "rotation_34_40_deg": _median(ep["rotation_deg"], held),
         "rotation_34_40_deg_p10_p90": _quantiles(ep["rotation_deg"], held),
         "rotation_in_hand_34_40_deg": _median(ep["rotation_in_hand_deg"], held),
@@ -263,7 +269,9 @@ def summarize(ep: Mapping[str, np.ndarray]) -> dict[str, Any]:
         "slip_in_hand_34_40_mm": _median(ep["slip_mm"], held),
         "slip_in_hand_34_40_mm_p10_p90": _quantiles(ep["slip_mm"], held),
         "rel_z_34_40_mm": _median(ep["rel_z_slip_mm"], held),
-        "late_slip_share": late_z, "late_slip_share_3d": late_3d, "late_slip_episodes": n_late,
+        "late_slip_share": late_z,
+        "late_slip_share_3d": late_3d,
+        "late_slip_episodes": n_late,
         "finger_gap_34_rad": _median(ep[f"gap_rad_{GRASP_FRAME}"]),
         "finger_gap_34_pooled_rad": _median(pooled.reshape(-1)),
         "in_contact_gap_34_rad": _median(ep["gap_in_contact_rad"]),
@@ -279,8 +287,22 @@ def grasp_stats(states: Mapping[str, Any], hand_root: Sequence[float] = HAND_ROO
     return summarize(per_episode(states, hand_root))
 
 
-PER_EPISODE_ARRAYS = ("object", "traj_index", "split", "preproc_row", "canon_phi", "dof_pos", "target", "obj_pos",
-                      "obj_quat", "label", "success", "status", "max_lift", "final_lift")
+PER_EPISODE_ARRAYS = (
+    "object",
+    "traj_index",
+    "split",
+    "preproc_row",
+    "canon_phi",
+    "dof_pos",
+    "target",
+    "obj_pos",
+    "obj_quat",
+    "label",
+    "success",
+    "status",
+    "max_lift",
+    "final_lift",
+)
 
 
 def select_pairs(states: Mapping[str, Any], pairs: Sequence[tuple[str, int]]) -> dict[str, Any]:
@@ -304,7 +326,7 @@ def rankdata(x: np.ndarray) -> np.ndarray:
         j = i
         while j + 1 < len(x) and xs[j + 1] == xs[i]:
             j += 1
-        ranks[order[i:j + 1]] = (i + j) / 2.0 + 1.0
+        ranks[order[i : j + 1]] = (i + j) / 2.0 + 1.0
         i = j + 1
     return ranks
 
@@ -346,9 +368,14 @@ def label_metrics(ours: np.ndarray, isaac_success: np.ndarray) -> dict[str, Any]
         raise ValueError(f"label_metrics: outcomes {o.shape} and labels {y.shape} differ in shape")
     sr = float(o[y].mean()) if y.any() else None
     fr = float((~o[~y]).mean()) if (~y).any() else None
-    return {"labelled": int(y.size), "isaac_successes": int(y.sum()), "success_recall": sr, "failure_recall": fr,
-            "balanced_accuracy": (sr + fr) / 2 if sr is not None and fr is not None else None,
-            "agreement": float(np.mean(o == y)) if y.size else None}
+    return {
+        "labelled": int(y.size),
+        "isaac_successes": int(y.sum()),
+        "success_recall": sr,
+        "failure_recall": fr,
+        "balanced_accuracy": (sr + fr) / 2 if sr is not None and fr is not None else None,
+        "agreement": float(np.mean(o == y)) if y.size else None,
+    }
 
 
 # --- fixed object halves -----------------------------------------------------------------------------------------
@@ -391,8 +418,9 @@ def _axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(a) * kx + (1 - np.cos(a)) * (kx @ kx)
 
 
-def hand_fk(hand: Mapping[str, Any], q: np.ndarray, hand_root: Sequence[float] | None = None
-            ) -> tuple[np.ndarray, np.ndarray]:
+def hand_fk(
+    hand: Mapping[str, Any], q: np.ndarray, hand_root: Sequence[float] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """World poses of every link for joint positions q (..., J) in the order of ``hand["joints"]``
     (``engine.describe_hand()``): link position (..., L, 3) and rotation (..., L, 3, 3). A joint places its child
     at parent · origin(pos, quat) · motion(axis, q) (URDF; the engine builds its joints so, ``scene.rs``); the
@@ -429,8 +457,9 @@ def hand_fk(hand: Mapping[str, Any], q: np.ndarray, hand_root: Sequence[float] |
                 pos[..., ch, :] = p_origin
             elif j["kind"] == "prismatic":
                 rot[..., ch, :, :] = r_origin
-                pos[..., ch, :] = p_origin + np.einsum("...ij,j->...i", r_origin, axis / np.linalg.norm(axis)) \
-                    * q[..., ji, None]
+                pos[..., ch, :] = (
+                    p_origin + np.einsum("...ij,j->...i", r_origin, axis / np.linalg.norm(axis)) * q[..., ji, None]
+                )
             else:
                 raise ValueError(f"hand_fk: joint {j['name']!r} has unknown kind {j['kind']!r}")
             pending.remove(ji)
@@ -509,8 +538,9 @@ def piece_planes(pieces: Sequence[np.ndarray]) -> tuple[list[np.ndarray], np.nda
     return [ConvexHull(p).equations for p in pieces], centres, radii
 
 
-def piece_depths(points: np.ndarray, planes: tuple[list[np.ndarray], np.ndarray, np.ndarray],
-                 scale: float) -> np.ndarray:
+def piece_depths(
+    points: np.ndarray, planes: tuple[list[np.ndarray], np.ndarray, np.ndarray], scale: float
+) -> np.ndarray:
     """Penetration depth (P, K) of points (P, 3), given in the object frame, in each piece of ``piece_planes``
     scaled by ``scale``: −(max facet distance), > 0 inside; −inf for a piece whose bounding sphere no point
     reaches (the point is outside it)."""
@@ -531,11 +561,17 @@ def finger_of(link_name: str) -> str | None:
     return None
 
 
-def commanded_contacts(hand: Mapping[str, Any], commands: np.ndarray, wrist_z_offset: float,
-                       planes: tuple[list[np.ndarray], np.ndarray, np.ndarray], scale: float,
-                       obj_pos: np.ndarray,
-                       obj_rot: np.ndarray, last_frame: int = GRASP_FRAME_COMMANDED,
-                       pre_frame: int = PRE_CLOSURE_FRAME) -> dict[str, Any]:
+def commanded_contacts(
+    hand: Mapping[str, Any],
+    commands: np.ndarray,
+    wrist_z_offset: float,
+    planes: tuple[list[np.ndarray], np.ndarray, np.ndarray],
+    scale: float,
+    obj_pos: np.ndarray,
+    obj_rot: np.ndarray,
+    last_frame: int = GRASP_FRAME_COMMANDED,
+    pre_frame: int = PRE_CLOSURE_FRAME,
+) -> dict[str, Any]:
     """Finger contacts of one commanded trajectory with a resting object (isaac-failure-features.md, "FK contact
     model"): frames 1..``last_frame`` are swept with the commanded joint positions; a finger touches once a
     sample point (``link_sample_points``) of one of its links lies inside a convex piece; its contact piece is
@@ -569,10 +605,14 @@ def commanded_contacts(hand: Mapping[str, Any], commands: np.ndarray, wrist_z_of
             fi = int(np.argmax(mine.any(axis=1)))  # the first frame one of its links is inside
             piece_of[f] = int(np.argmax(depth[fi, mine[fi]].max(axis=0)))
     fingers = {f: piece_of.get(f) for f in FINGERS}
-    return {"fingers": fingers, "thumb": fingers["thumb"] is not None,
-            "n_fingers": sum(v is not None for v in fingers.values()),
-            "n_on_piece0": sum(v == 0 for v in fingers.values()),
-            "inside_before": inside_before, "palm_normal_z": float(palm_normal_z(commands[last_frame, 3:6]))}
+    return {
+        "fingers": fingers,
+        "thumb": fingers["thumb"] is not None,
+        "n_fingers": sum(v is not None for v in fingers.values()),
+        "n_on_piece0": sum(v == 0 for v in fingers.values()),
+        "inside_before": inside_before,
+        "palm_normal_z": float(palm_normal_z(commands[last_frame, 3:6])),
+    }
 
 
 FAILURE_SUBSETS = (
@@ -595,8 +635,12 @@ def subset_masks(features: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]
     on0 = np.array([x["n_on_piece0"] for x in f])
     nz = np.array([x["palm_normal_z"] for x in f])
     return {
-        "at_most_2_fingers": n_f <= 2, "no_thumb": ~thumb, "no_opposition": (n_f <= 2) | ~thumb,
-        "no_finger_on_piece0": on0 == 0, "all_5_on_piece0": on0 == 5,
+        "at_most_2_fingers": n_f <= 2,
+        "no_thumb": ~thumb,
+        "no_opposition": (n_f <= 2) | ~thumb,
+        "no_finger_on_piece0": on0 == 0,
+        "all_5_on_piece0": on0 == 5,
         "inside_before_closure": np.array([x["inside_before"] for x in f], dtype=bool),
-        "side_grasp": nz >= SIDE_GRASP_NZ, "top_down": nz < TOP_DOWN_NZ,
+        "side_grasp": nz >= SIDE_GRASP_NZ,
+        "top_down": nz < TOP_DOWN_NZ,
     }

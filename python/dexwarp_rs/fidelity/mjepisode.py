@@ -2,11 +2,17 @@
 
 The episode protocol (``run_episode``) is the engine's (docs/architecture.md, task-spec §6, §12): hand set
 to the reset targets with zero velocity, ``steps_before_object`` physics steps with the object parked far
-away, the object placed at (0, 0, table_top − min_z + spawn_clearance), ``warmup_steps`` physics steps
-holding the reset targets, then each plan frame as the target of ``steps_per_control`` physics steps, the
-success latch updated after each (and once at control step 0). MuJoCo's warning counters are read after every
-physics step: an auto-reset (bad qacc/qpos/qvel) or a non-finite state ends the episode as diverged (status 1),
-which counts as a failed episode.
+away, the object placed where the engine places it, ``warmup_steps`` physics steps holding the reset targets,
+then each plan frame as the target of ``steps_per_control`` physics steps, the success latch updated after each
+(and once at control step 0). MuJoCo's warning counters are read after every physics step: an auto-reset (bad
+qacc/qpos/qvel) or a non-finite state ends the episode as diverged (status 1), which counts as a failed episode.
+
+Only the physics and this loop are Python's. The task's rules are the engine's, called on the scene's
+``engine`` (a ``_native.Engine``): the joint targets of a command (``joint_targets``), the spawn position
+(``spawn_position``), the latched success flag (``update_success``) and the held rule (``held``), exactly as
+the rapier episodes apply them. The loop itself is restated on purpose (MuJoCo steps it); its step count is
+checked against ``engine.episode_steps`` at the end of every episode, and tests/test_mujoco_rules.py checks the
+loop against the engine and the rapier rollout on random plans.
 
 ``Episode`` is one episode as both engines run it; ``mujoco_scene`` builds its scene and ``run_scene`` runs it.
 """
@@ -19,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import _native
 from ..data import graspm3
 from ..data.objects import ObjectSet
 from .mjmodel import NOSLIP_ITERATIONS, HandSpec, TaskParams, build_model, finite_array, import_mujoco, rotation_wxyz
@@ -45,15 +52,27 @@ class Episode:
 
 
 class MujocoScene:
-    """A built MuJoCo scene with the index maps the protocol needs (hand joints, drives, object)."""
+    """A built MuJoCo scene with the index maps the protocol needs (hand joints, drives, object) and the
+    rapier ``engine`` whose rules the protocol applies.
 
-    def __init__(self, model, hand_desc: dict[str, Any], task_config: dict[str, Any]):
+    ``hand_desc`` and ``task_config`` default to ``engine.describe_hand()`` and ``engine.task_config()``; a
+    caller that has them already passes them (a test may pass another hand: the scene's physics never calls
+    the engine, only ``run_episode`` does, which then needs the engine's hand)."""
+
+    def __init__(
+        self,
+        model,
+        engine: _native.Engine,
+        hand_desc: dict[str, Any] | None = None,
+        task_config: dict[str, Any] | None = None,
+    ):
         mujoco = import_mujoco()
         self.mujoco = mujoco
         self.model = model
+        self.engine = engine
         self.data = mujoco.MjData(model)
-        self.spec = HandSpec.parse(hand_desc)
-        self.params = TaskParams.from_config(task_config)
+        self.spec = HandSpec.parse(engine.describe_hand() if hand_desc is None else hand_desc)
+        self.params = TaskParams.from_config(engine.task_config() if task_config is None else task_config)
         m = model
         self.qadr = np.array([m.jnt_qposadr[m.joint(f"hand/{j.name}").id] for j in self.spec.joints])
         self.dadr = np.array([m.jnt_dofadr[m.joint(f"hand/{j.name}").id] for j in self.spec.joints])
@@ -95,7 +114,7 @@ class MujocoScene:
         return np.concatenate([d.xpos[self.palm_body], [q[1], q[2], q[3], q[0]]])
 
     def object_pose(self) -> np.ndarray:
-        q = self.data.qpos[self.obj_qadr:self.obj_qadr + 7]
+        q = self.data.qpos[self.obj_qadr : self.obj_qadr + 7]
         return np.array([q[0], q[1], q[2], q[4], q[5], q[6], q[3]])
 
     def joint_pos(self) -> np.ndarray:
@@ -109,7 +128,9 @@ class MujocoScene:
         return np.flatnonzero(hit)
 
     def touching_hand(self) -> bool:
-        """Whether a hand collider is within the task's ``touch_distance`` of the object."""
+        """Whether a hand collider is within the task's ``touch_distance`` of the object. ``mj_geomDistance``
+        returns its ``distmax`` for anything farther, so it looks 1 mm beyond, as the engine does (scene.rs
+        ``object_touches_hand``)."""
         d = self.data
         if len(self._hand_object_contacts()):
             return True
@@ -117,7 +138,7 @@ class MujocoScene:
         fromto = np.zeros(6)
         for g_hand in self.hand_geoms:
             for g_obj in self.object_geoms:
-                if self.mujoco.mj_geomDistance(self.model, d, g_hand, g_obj, reach, fromto) <= reach:
+                if self.mujoco.mj_geomDistance(self.model, d, g_hand, g_obj, reach + 1e-3, fromto) <= reach:
                     return True
         return False
 
@@ -141,8 +162,9 @@ class MujocoScene:
         return float(sum(np.linalg.norm(v) for v in per_pair.values())), depth
 
     def warnings(self) -> dict[str, int]:
-        return {name: int(self.data.warning[i].number) for name, i in self._warn_ids.items()
-                if self.data.warning[i].number}
+        return {
+            name: int(self.data.warning[i].number) for name, i in self._warn_ids.items() if self.data.warning[i].number
+        }
 
     # ---- stepping -----------------------------------------------------------------------------------
     def reset(self, joint_targets: np.ndarray) -> None:
@@ -179,9 +201,9 @@ class MujocoScene:
 
     def place_object(self, pos: np.ndarray, quat_wxyz: np.ndarray) -> None:
         d = self.data
-        d.qpos[self.obj_qadr:self.obj_qadr + 3] = pos
-        d.qpos[self.obj_qadr + 3:self.obj_qadr + 7] = quat_wxyz
-        d.qvel[self.obj_dadr:self.obj_dadr + 6] = 0.0
+        d.qpos[self.obj_qadr : self.obj_qadr + 3] = pos
+        d.qpos[self.obj_qadr + 3 : self.obj_qadr + 7] = quat_wxyz
+        d.qvel[self.obj_dadr : self.obj_dadr + 6] = 0.0
         self.mujoco.mj_forward(self.model, self.data)
 
     @property
@@ -191,8 +213,10 @@ class MujocoScene:
         ratio = self.params.physics_dt / float(self.model.opt.timestep)
         n = round(ratio)
         if n < 1 or abs(ratio - n) > 1e-6 * n:
-            raise ValueError(f"model.opt.timestep {self.model.opt.timestep!r} does not divide the physics step "
-                             f"{self.params.physics_dt!r}")
+            raise ValueError(
+                f"model.opt.timestep {self.model.opt.timestep!r} does not divide the physics step "
+                f"{self.params.physics_dt!r}"
+            )
         return n
 
     def physics_step(self, targets: np.ndarray) -> str:
@@ -221,42 +245,62 @@ class MujocoScene:
         return ""
 
 
-def _success_update(p: TaskParams, flag: bool, pos: np.ndarray) -> bool:
-    """The challenge's latched success flag (task-spec §8): set near the goal or above it, cleared outside the box."""
-    goal = np.asarray(p.goal)
-    if np.linalg.norm(goal - pos) <= p.goal_radius or (p.goal_height_rule and pos[2] >= goal[2]):
-        flag = True
-    in_box = abs(pos[0]) <= p.in_box_half_xy and abs(pos[1]) <= p.in_box_half_xy and pos[2] < p.in_box_z_max
-    return flag and in_box
-
-
-def run_episode(scene: MujocoScene, reset_command: np.ndarray, plan: np.ndarray, *, spawn_min_z: float,
-                rotation: np.ndarray, record: bool = False) -> dict[str, Any]:
+def run_episode(
+    scene: MujocoScene,
+    reset_command: np.ndarray,
+    plan: np.ndarray,
+    *,
+    spawn_min_z: float,
+    rotation: np.ndarray,
+    record: bool = False,
+) -> dict[str, Any]:
     """One episode of the engine's protocol in MuJoCo; returns the rapier engine's result fields (one row).
 
     ``plan`` is (L, 12): each row is the absolute command of one control step. ``spawn_min_z`` is the lowest
     z of the rotated, scaled surface samples (``graspm3.spawn_min_z``), ``rotation`` the object rotation.
     """
     p = scene.params
-    reset_command = finite_array("reset_command", reset_command, (12,))
+    engine = scene.engine
+    ncmd = _native.NUM_COMMANDS
+    reset_command = finite_array("reset_command", reset_command, (ncmd,))
     plan = np.asarray(plan, dtype=float)
-    if plan.ndim != 2 or plan.shape[1] != 12:
-        raise ValueError(f"plan: expected shape (L, 12), got {plan.shape}")
+    if plan.ndim != 2 or plan.shape[1] != ncmd:
+        raise ValueError(f"plan: expected shape (L, {ncmd}), got {plan.shape}")
     if not np.all(np.isfinite(plan)):
         raise ValueError("plan: contains non-finite values")
     if not math.isfinite(spawn_min_z):
         raise ValueError(f"spawn_min_z: expected a finite number, got {spawn_min_z!r}")
     quat = rotation_wxyz(rotation)
-    spec = scene.spec
-    reset_targets = spec.targets(reset_command, p)
-    plan_targets = spec.targets(plan, p)
+    reset_targets = engine.joint_targets(reset_command)
+    plan_targets = engine.joint_targets(plan)
+    if reset_targets.shape != (len(scene.spec.joints),):
+        raise ValueError(
+            f"the engine's joint targets are for {reset_targets.shape[0]} joints, the scene's hand has "
+            f"{len(scene.spec.joints)}: run_episode needs the scene of the engine's own hand"
+        )
 
-    trace: dict[str, list[np.ndarray]] = {"trace_palm_pose": [], "trace_obj_pose": [], "trace_joint_pos": [],
-                                          "trace_contact": []}
-    out: dict[str, Any] = {"success": False, "held": False, "success_step": -1, "max_lift": 0.0,
-                           "final_lift": math.nan, "settled_pos": np.full(3, np.nan),
-                           "palm_pose0": np.full(7, np.nan), "obj_pose0": np.full(7, np.nan),
-                           "steps": 0, "status": 0, "status_reason": ""}
+    def latch(flag: bool, pos: np.ndarray) -> bool:
+        return bool(engine.update_success(np.array([flag]), pos[None])[0])
+
+    trace: dict[str, list[np.ndarray]] = {
+        "trace_palm_pose": [],
+        "trace_obj_pose": [],
+        "trace_joint_pos": [],
+        "trace_contact": [],
+    }
+    out: dict[str, Any] = {
+        "success": False,
+        "held": False,
+        "success_step": -1,
+        "max_lift": 0.0,
+        "final_lift": math.nan,
+        "settled_pos": np.full(3, np.nan),
+        "palm_pose0": np.full(7, np.nan),
+        "obj_pose0": np.full(7, np.nan),
+        "steps": 0,
+        "status": 0,
+        "status_reason": "",
+    }
 
     def advance(targets: np.ndarray, n: int) -> bool:
         for _ in range(n):
@@ -278,46 +322,78 @@ def run_episode(scene: MujocoScene, reset_command: np.ndarray, plan: np.ndarray,
     scene.reset(reset_targets)
     ok = advance(reset_targets, p.steps_before_object)
     if ok:
-        spawn = np.array([0.0, 0.0, p.table_top - spawn_min_z + p.spawn_clearance])
-        scene.place_object(spawn, quat)
+        scene.place_object(engine.spawn_position(spawn_min_z), quat)
         ok = advance(reset_targets, p.warmup_steps)
     if ok:
         settled = scene.object_pose()[:3].copy()
         out.update(settled_pos=settled, palm_pose0=scene.palm_pose(), obj_pose0=scene.object_pose())
         snapshot()
-        flag = _success_update(p, False, settled)  # control step 0, as the engine (rollout.rs)
+        flag = latch(False, settled)  # control step 0, as the engine (rollout.rs)
         out["success_step"] = 0 if flag else -1
         for t, targets in enumerate(plan_targets, start=1):
             if not advance(targets, p.steps_per_control):
                 break
             pos = scene.object_pose()[:3]
-            flag = _success_update(p, flag, pos)
+            flag = latch(flag, pos)
             if flag and out["success_step"] < 0:
                 out["success_step"] = t
             out["max_lift"] = max(out["max_lift"], float(pos[2] - settled[2]))
             snapshot()
         else:
             final_lift = float(scene.object_pose()[2] - settled[2])
-            out.update(success=bool(flag), final_lift=final_lift,
-                       held=bool(final_lift >= p.held_min_lift and scene.touching_hand()))
+            touching = scene.touching_hand()
+            out.update(
+                success=flag,
+                final_lift=final_lift,
+                held=bool(engine.held(np.array([final_lift]), np.array([touching]))[0]),
+            )
+            if out["steps"] != engine.episode_steps(len(plan)):  # the restated loop against the engine's count
+                raise RuntimeError(
+                    f"run_episode took {out['steps']} physics steps, the engine's episode of "
+                    f"{len(plan)} frames takes {engine.episode_steps(len(plan))}"
+                )
     final = scene.object_pose()
-    out.update(final_obj_pos=final[:3].copy(), final_obj_quat=final[3:].copy(), mj_steps=scene.mj_steps,
-               warnings=scene.warnings())
+    out.update(
+        final_obj_pos=final[:3].copy(),
+        final_obj_quat=final[3:].copy(),
+        mj_steps=scene.mj_steps,
+        warnings=scene.warnings(),
+    )
     if record:
         out.update({k: np.array(v) for k, v in trace.items()})
     return out
 
 
-def mujoco_scene(hand_desc: dict[str, Any], task_config: dict[str, Any], objects: ObjectSet, episode: Episode, *,
-                 noslip_iterations: int = NOSLIP_ITERATIONS) -> MujocoScene:
-    """The episode's MuJoCo scene (``objects`` is the ``objects.ObjectSet`` registered with the engine)."""
-    model = build_model(hand_desc, task_config, objects.pieces[episode.object_index], episode.scale,
-                        episode.rotation, episode.mass, episode.friction, noslip_iterations=noslip_iterations)
-    return MujocoScene(model, hand_desc, task_config)
+def mujoco_scene(
+    engine: _native.Engine,
+    objects: ObjectSet,
+    episode: Episode,
+    *,
+    noslip_iterations: int = NOSLIP_ITERATIONS,
+    hand_desc: dict[str, Any] | None = None,
+    task_config: dict[str, Any] | None = None,
+) -> MujocoScene:
+    """The episode's MuJoCo scene (``objects`` is the ``objects.ObjectSet`` the engine simulates;
+    ``hand_desc`` / ``task_config``: the engine's, when the caller has them already)."""
+    hand_desc = engine.describe_hand() if hand_desc is None else hand_desc
+    task_config = engine.task_config() if task_config is None else task_config
+    model = build_model(
+        hand_desc,
+        task_config,
+        objects.pieces[episode.object_index],
+        episode.scale,
+        episode.rotation,
+        episode.mass,
+        episode.friction,
+        combine_friction=engine.combine_friction,
+        noslip_iterations=noslip_iterations,
+    )
+    return MujocoScene(model, engine, hand_desc, task_config)
 
 
 def run_scene(scene: MujocoScene, objects: ObjectSet, episode: Episode, record: bool = False) -> dict[str, Any]:
     """``episode`` in its built MuJoCo ``scene`` (``mujoco_scene``, possibly adjusted by the caller)."""
     min_z = graspm3.spawn_min_z(objects.surface_points[episode.object_index], episode.rotation, episode.scale)
-    return run_episode(scene, episode.reset_command, episode.plan, spawn_min_z=float(min_z),
-                       rotation=episode.rotation, record=record)
+    return run_episode(
+        scene, episode.reset_command, episode.plan, spawn_min_z=float(min_z), rotation=episode.rotation, record=record
+    )

@@ -1,11 +1,13 @@
 """The MuJoCo model of one episode's scene, generated from what the rapier engine simulates.
 
-The model is generated here, in Python, from exactly what the rapier engine simulates: the hand
-comes from ``engine.describe_hand()`` (links, colliders, masses, joints, drives as simulated, see
-docs/architecture.md), the object from the same convex pieces and surface samples the engine registered,
-and every task constant from the engine's task configuration (``dexwarp_rs.default_task_config()`` plus
-the same overrides). Nothing about the hand or the task is restated here, so a difference between the two
-engines is a difference of physics, not of inputs.
+The model is built here, in Python, with ``mujoco.MjSpec`` from exactly what the rapier engine simulates:
+the hand comes from ``engine.describe_hand()`` (links, colliders, masses, joints, drives and which joint
+ranges are enforced, as simulated, see docs/architecture.md), the object from the same convex pieces and
+surface samples the engine registered, and the physical constants from the engine's effective, validated
+task configuration (``engine.task_config()``). The task's rules are not restated here either: the combined
+friction of a pair comes from ``engine.combine_friction``, and the joint targets, the success latch, the held
+rule and the spawn position that ``mjepisode`` applies come from the engine too. So a difference between the
+two engines is a difference of physics, not of inputs.
 
 Modelling choices, each with its reason (see ../shared/docs/fidelity-notes.md for what an independent
 MuJoCo port of the challenge task needed to be stable):
@@ -24,11 +26,10 @@ MuJoCo port of the challenge task needed to be stable):
 * Coupled joints (the distal joints) get their own actuator whose target is ratio × the driving joint's
   target, exactly as the challenge's PD targets (no equality constraint: the couplings are not rigid in
   Isaac either).
-* Targets follow the task's rules (task-spec §4, scene.rs): wrist offset added to x, y, z, coupled =
-  ratio × driver, virtual targets clamped to ±``hand.wrist_target_limit``, finger targets to their
-  limits. Limits are enforced as the engine does: finger joints always, the virtual revolute joints only
-  under the ``wrist_angle_limits`` quirk, the virtual prismatic joints never. Limits use the contact
-  solref/solimp below (PhysX limits are hard).
+* Targets are the engine's (``engine.joint_targets``: wrist offset, couplings, clamps, task-spec §4), and
+  so are the enforced ranges (``describe_hand()["joints"][i]["limited"]``: finger joints always, the virtual
+  revolute joints only under the ``wrist_angle_limits`` quirk, the virtual prismatic joints never). Limits
+  use the contact solref/solimp below (PhysX limits are hard).
 * Massless links get ``MIN_LINK_MASS`` / ``MIN_LINK_INERTIA``: MuJoCo rejects massless moving bodies.
   The engine already gives the URDF's massless links 1 g (hand.rs), so this floor only guards other
   descriptions; 5 g on a 0.114 kg hand, driven by 4e4 N/m, is invisible in tracking.
@@ -49,10 +50,11 @@ MuJoCo port of the challenge task needed to be stable):
   ``maxhullvert`` = that budget only bounds MuJoCo's hull of raw pieces a caller passes directly.
 * Contact filtering by contype/conaffinity bits: the hand touches the object only (no hand–table, no
   hand–hand, task-spec §3.1); the object touches the hand, the table and the ground.
-* Friction: MuJoCo combines two geoms' friction by the maximum, rapier with the configured combine rule.
-  For "max" the object pieces carry the friction directly; for any other rule every (piece, other geom)
-  pair becomes an explicit ``<pair>`` with the engine's combined friction, so the coefficients match pair
-  by pair. The friction goes on every piece, or on piece 0 only with the others at
+* Friction: MuJoCo combines two geoms' friction by the maximum, rapier with the configured combine rule
+  (``engine.combine_friction``). Where the engine's combined friction equals MuJoCo's maximum for every
+  (piece, other geom) pair (the rule "max"), the object pieces carry the friction directly; otherwise every
+  such pair becomes an explicit contact pair with the engine's combined friction, so the coefficients match
+  pair by pair. The friction goes on every piece, or on piece 0 only with the others at
   ``object.other_pieces_friction`` (quirk ``friction_first_piece_only``, task-spec §5.2).
 * Contacts: elliptic cones (rapier's friction cone is isotropic), ``condim`` 3, solref time constant
   ``CONTACT_TIMECONST`` (2 ms, critically damped) and impedance ``CONTACT_IMPEDANCE`` (0.99): stiff
@@ -83,11 +85,13 @@ MuJoCo port of the challenge task needed to be stable):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from .. import _native
 
 # --- MuJoCo-side settings (not task constants: what MuJoCo needs to simulate the same task) -----------
 MJ_SUBSTEPS = 6  # MuJoCo steps per physics step: 1/720 s (fidelity-notes.md, "Stability")
@@ -99,7 +103,8 @@ NOSLIP_ITERATIONS = 10  # MuJoCo noslip sweeps per step: friction that sticks in
 MIN_LINK_MASS = 1e-3  # kg, floor for massless moving links (task-spec §3.2: MuJoCo rejects massless bodies)
 MIN_LINK_INERTIA = 1e-6  # kg·m², floor for the principal inertia of such links
 PARK_POS = (50.0, 0.0, 1.0)  # m, where the object waits during the reset sync steps: far from the hand
-NUM_WRIST_COMMANDS = 6  # x, y, z, roll, pitch, yaw lead the 12-D command (docs/architecture.md)
+ARENA_BYTES = 64 * 1024 * 1024  # MuJoCo's arena (contacts, constraints): the former <size memory="64M"/>
+TORSION_FRICTION, ROLLING_FRICTION = 0.005, 0.0001  # MuJoCo's defaults (condim 3 uses neither)
 
 # contype / conaffinity bits: a pair collides when (contype_a & conaffinity_b) | (contype_b & conaffinity_a).
 _BIT_OBJECT = 1
@@ -107,8 +112,13 @@ _BIT_HAND = 2
 _HAND_BITS = (_BIT_HAND, 0)  # the hand touches nothing but the object (task-spec §3.1)
 _OBJECT_BITS = (_BIT_OBJECT, _BIT_OBJECT | _BIT_HAND)
 _STATIC_BITS = (0, _BIT_OBJECT)  # table and ground: only the object
+_RGBA_HAND = (0.75, 0.75, 0.8, 1.0)
+_RGBA_OBJECT = (0.95, 0.55, 0.2, 1.0)
+_RGBA_GROUND = (0.35, 0.4, 0.45, 1.0)
+_RGBA_TABLE = (0.55, 0.45, 0.35, 1.0)
 
-FRICTION_COMBINE_RULES = ("average", "min", "multiply", "max", "geometric_mean")  # rapier's, task.rs
+# The friction combine rule of a pair of colliders: ``engine.combine_friction`` (contact.friction_combine).
+FrictionCombine = Callable[[float, float], float]
 
 
 def import_mujoco():
@@ -121,15 +131,16 @@ def import_mujoco():
 
 
 # --------------------------------------------------------------------------------------------------------
-# Task parameters: read from the engine's task configuration, never restated
+# Physical constants: read from the engine's effective task configuration, never restated
 # --------------------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class TaskParams:
-    """The task constants the MuJoCo scene and protocol need, read from the engine's task configuration
-    (the nested dict of ``dexwarp_rs.default_task_config()`` with overrides; sections as in
-    crates/warp-core/src/task.rs)."""
+    """The physical constants the MuJoCo scene and the protocol loop need, read from the engine's effective
+    task configuration (``engine.task_config()``, already validated by the engine; sections as in
+    crates/warp-core/src/task.rs). The task's rules (targets, success, held, spawn, friction combine) are
+    not here: ``mjepisode`` asks the engine."""
 
     physics_dt: float
     steps_per_control: int
@@ -142,132 +153,52 @@ class TaskParams:
     hand_friction: float
     other_pieces_friction: float
     object_density: float
-    spawn_clearance: float
     object_hull_budget: int
-    wrist_target_limit: float
-    friction_combine: str
     friction_first_piece_only: bool
     keep_density_inertia: bool
     drive_effort_limits: bool
-    wrist_angle_limits: bool
-    goal: tuple[float, float, float]
-    goal_radius: float
-    goal_height_rule: bool
-    in_box_half_xy: float
-    in_box_z_max: float
-    held_min_lift: float
-    touch_distance: float
+    touch_distance: float  # how close a hand collider counts as touching (measured in MuJoCo for ``held``)
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any]) -> TaskParams:
+        """Reads ``config``, the dict of ``engine.task_config()``. Its values are the engine's, validated when
+        the engine was made, so they are read as they are; a dict that is not such a config raises."""
+        if not isinstance(config, Mapping):
+            raise TypeError(f"task_config: expected the dict of engine.task_config(), got {type(config).__name__}")
+
+        def get(section: str, key: str) -> Any:
+            sec = config.get(section)
+            if not isinstance(sec, Mapping) or key not in sec:
+                raise KeyError(f"task_config: no '{section}.{key}' (expected the dict of engine.task_config())")
+            return sec[key]
+
+        return cls(
+            physics_dt=float(get("timing", "physics_dt")),
+            steps_per_control=int(get("timing", "steps_per_control")),
+            steps_before_object=int(get("timing", "steps_before_object")),
+            warmup_steps=int(get("timing", "warmup_steps")),
+            gravity=float(get("scene", "gravity")),
+            table_size=_vec3(get("scene", "table_size")),
+            table_friction=float(get("scene", "table_friction")),
+            ground_friction=float(get("scene", "ground_friction")),
+            hand_friction=float(get("hand", "friction")),
+            other_pieces_friction=float(get("object", "other_pieces_friction")),
+            object_density=float(get("object", "density")),
+            object_hull_budget=int(get("object", "hull_budget")),
+            friction_first_piece_only=bool(get("quirks", "friction_first_piece_only")),
+            keep_density_inertia=bool(get("quirks", "keep_density_inertia")),
+            drive_effort_limits=bool(get("quirks", "drive_effort_limits")),
+            touch_distance=float(get("criteria", "touch_distance")),
+        )
 
     @property
     def table_top(self) -> float:
         return self.table_size[2]
 
-    @classmethod
-    def from_config(cls, config: dict[str, Any]) -> "TaskParams":
-        if not isinstance(config, dict):
-            raise TypeError(f"task_config: expected a dict, got {type(config).__name__}")
-        t, s, o, c, h, k, q = (_ConfigReader(config, sec) for sec in
-                               ("timing", "scene", "object", "criteria", "hand", "contact", "quirks"))
-        return cls(
-            physics_dt=t.positive("physics_dt"),
-            steps_per_control=t.count("steps_per_control", minimum=1),
-            steps_before_object=t.count("steps_before_object"),
-            warmup_steps=t.count("warmup_steps"),
-            gravity=s.number("gravity"),
-            table_size=s.vec3("table_size"),
-            table_friction=s.non_negative("table_friction"),
-            ground_friction=s.non_negative("ground_friction"),
-            hand_friction=h.non_negative("friction"),
-            other_pieces_friction=o.non_negative("other_pieces_friction"),
-            object_density=o.positive("density"),
-            spawn_clearance=o.number("spawn_clearance"),
-            object_hull_budget=o.count("hull_budget", minimum=4),
-            wrist_target_limit=h.positive("wrist_target_limit"),
-            friction_combine=k.choice("friction_combine", FRICTION_COMBINE_RULES),
-            friction_first_piece_only=q.boolean("friction_first_piece_only"),
-            keep_density_inertia=q.boolean("keep_density_inertia"),
-            drive_effort_limits=q.boolean("drive_effort_limits"),
-            wrist_angle_limits=q.boolean("wrist_angle_limits"),
-            goal=c.vec3("goal"),
-            goal_radius=c.positive("goal_radius"),
-            goal_height_rule=c.boolean("goal_height_rule"),
-            in_box_half_xy=c.positive("in_box_half_xy"),
-            in_box_z_max=c.number("in_box_z_max"),
-            held_min_lift=c.number("held_min_lift"),
-            touch_distance=c.non_negative("touch_distance"),
-        )
 
-
-class _ConfigReader:
-    """Typed access to one section of the task config; errors name ``task_config.<section>.<field>``."""
-
-    def __init__(self, config: dict[str, Any], section: str):
-        if section not in config or not isinstance(config[section], dict):
-            raise KeyError(f"task_config: missing section '{section}' (expected the dict of default_task_config())")
-        self.section = config[section]
-        self.where = f"task_config.{section}"
-
-    def raw(self, key: str) -> Any:
-        if key not in self.section:
-            raise KeyError(f"{self.where}: missing field '{key}'")
-        return self.section[key]
-
-    def number(self, key: str) -> float:
-        v = self.raw(key)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f"{self.where}.{key}: expected a finite number, got {v!r}")
-        return float(v)
-
-    def non_negative(self, key: str) -> float:
-        v = self.number(key)
-        if v < 0:
-            raise ValueError(f"{self.where}.{key}: expected >= 0, got {v!r}")
-        return v
-
-    def positive(self, key: str) -> float:
-        v = self.number(key)
-        if v <= 0:
-            raise ValueError(f"{self.where}.{key}: expected > 0, got {v!r}")
-        return v
-
-    def count(self, key: str, minimum: int = 0) -> int:
-        v = self.raw(key)
-        if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
-            raise ValueError(f"{self.where}.{key}: expected an integer >= {minimum}, got {v!r}")
-        return v
-
-    def boolean(self, key: str) -> bool:
-        v = self.raw(key)
-        if not isinstance(v, bool):
-            raise ValueError(f"{self.where}.{key}: expected true/false, got {v!r}")
-        return v
-
-    def vec3(self, key: str) -> tuple[float, float, float]:
-        v = np.asarray(self.raw(key), dtype=float)
-        if v.shape != (3,) or not np.all(np.isfinite(v)):
-            raise ValueError(f"{self.where}.{key}: expected 3 finite numbers, got {self.raw(key)!r}")
-        return (float(v[0]), float(v[1]), float(v[2]))
-
-    def choice(self, key: str, options: Sequence[str]) -> str:
-        v = self.raw(key)
-        if not isinstance(v, str) or v.lower() not in options:
-            raise ValueError(f"{self.where}.{key}: expected one of {list(options)}, got {v!r}")
-        return v.lower()
-
-
-def combine_friction(rule: str, a: float, b: float) -> float:
-    """Combined friction of two colliders under a rapier combine rule."""
-    if rule == "geometric_mean":
-        return math.sqrt(a * b)
-    if rule == "average":
-        return 0.5 * (a + b)
-    if rule == "max":
-        return max(a, b)
-    if rule == "min":
-        return min(a, b)
-    if rule == "multiply":
-        return a * b
-    raise ValueError(f"friction_combine: unknown rule {rule!r}")
+def _vec3(value: Any) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in value)
+    return (x, y, z)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -298,10 +229,6 @@ def check_noslip_iterations(value: Any) -> None:
         raise ValueError(f"noslip_iterations: expected an integer >= 0, got {value!r}")
 
 
-def _fmt(values: Any) -> str:
-    return " ".join(repr(float(v)) for v in np.ravel(values))
-
-
 @dataclass(frozen=True)
 class HandJoint:
     name: str
@@ -313,6 +240,7 @@ class HandJoint:
     axis: np.ndarray
     lower: float
     upper: float
+    limited: bool  # whether the engine enforces [lower, upper] (describe_hand's "limited")
     stiffness: float
     damping: float
     max_force: float
@@ -337,18 +265,13 @@ class HandSpec:
     @property
     def palm_link(self) -> dict[str, Any]:
         """The hand base link: the child of the joint driven by the last wrist command (the yaw, 5)."""
-        wrist = [j for j in self.joints if self.is_wrist(j)]
+        wrist = [j for j in self.joints if j.action is not None and j.action < _native.NUM_WRIST_COMMANDS]
         if not wrist:
-            raise ValueError("hand_desc: no joint is driven by a wrist command (0..5)")
-        return self.links[max(wrist, key=lambda j: j.action).child]
-
-    @property
-    def command_offset(self) -> np.ndarray:
-        """Added to the wrist commands 0..2 to get the virtual joint targets (the +0.0025 m in z)."""
-        return self.wrist_offset - self.root_pos
+            raise ValueError(f"hand_desc: no joint is driven by a wrist command (0..{_native.NUM_WRIST_COMMANDS - 1})")
+        return self.links[max(wrist, key=lambda j: j.action or 0).child]
 
     @classmethod
-    def parse(cls, desc: dict[str, Any]) -> "HandSpec":
+    def parse(cls, desc: dict[str, Any]) -> HandSpec:
         if not isinstance(desc, dict):
             raise TypeError(f"hand_desc: expected the dict of engine.describe_hand(), got {type(desc).__name__}")
         for key in ("links", "joints", "root_pos", "wrist_offset", "link_linear_damping", "link_angular_damping"):
@@ -369,8 +292,23 @@ class HandSpec:
         joints = []
         for i, j in enumerate(desc["joints"]):
             where = f"hand_desc.joints[{i}]"
-            for key in ("name", "kind", "parent", "child", "pos", "quat_xyzw", "axis", "lower", "upper",
-                        "stiffness", "damping", "max_force", "armature", "command"):
+            for key in (
+                "name",
+                "kind",
+                "parent",
+                "child",
+                "pos",
+                "quat_xyzw",
+                "axis",
+                "lower",
+                "upper",
+                "limited",
+                "stiffness",
+                "damping",
+                "max_force",
+                "armature",
+                "command",
+            ):
                 if key not in j:
                     raise KeyError(f"{where}: missing field '{key}'")
             if j["kind"] not in ("prismatic", "revolute"):
@@ -382,77 +320,71 @@ class HandSpec:
             if np.linalg.norm(axis) < 1e-9:
                 raise ValueError(f"{where}.axis: zero vector")
             cmd = j["command"]
+            action: int | None
+            coupled: int | None
             if "action" in cmd:
                 action, coupled, ratio = int(cmd["action"]), None, 1.0
-                if not 0 <= action < 12:
-                    raise ValueError(f"{where}.command.action: {action} is not a 12-D command index")
+                if not 0 <= action < _native.NUM_COMMANDS:
+                    raise ValueError(
+                        f"{where}.command.action: {action} is not a {_native.NUM_COMMANDS}-D command index"
+                    )
             elif "coupled" in cmd:
                 action, coupled, ratio = None, int(cmd["coupled"]), float(cmd["ratio"])
                 if not 0 <= coupled < len(desc["joints"]):
                     raise ValueError(f"{where}.command.coupled: {coupled} is not a joint index")
             else:
-                raise ValueError(f"{where}.command: expected {{'action': i}} or {{'coupled': j, 'ratio': r}}, got {cmd!r}")
+                raise ValueError(
+                    f"{where}.command: expected {{'action': i}} or {{'coupled': j, 'ratio': r}}, got {cmd!r}"
+                )
             lower, upper = float(j["lower"]), float(j["upper"])
             if not lower <= upper:
                 raise ValueError(f"{where}: lower {lower} > upper {upper}")
+            if not isinstance(j["limited"], bool):
+                raise ValueError(f"{where}.limited: expected true/false, got {j['limited']!r}")
             for key in ("stiffness", "damping", "max_force", "armature"):
                 v = float(j[key])
                 if not (v >= 0 and math.isfinite(v)):
                     raise ValueError(f"{where}.{key}: expected a finite value >= 0, got {j[key]!r}")
-            joints.append(HandJoint(
-                name=str(j["name"]), kind=j["kind"], parent=parent, child=child,
-                pos=finite_array(f"{where}.pos", j["pos"], (3,)), quat_wxyz=_quat_wxyz(f"{where}.quat_xyzw", j["quat_xyzw"]),
-                axis=axis / np.linalg.norm(axis), lower=lower, upper=upper,
-                stiffness=float(j["stiffness"]), damping=float(j["damping"]), max_force=float(j["max_force"]),
-                armature=float(j["armature"]), action=action, coupled_to=coupled, ratio=ratio))
+            joints.append(
+                HandJoint(
+                    name=str(j["name"]),
+                    kind=j["kind"],
+                    parent=parent,
+                    child=child,
+                    pos=finite_array(f"{where}.pos", j["pos"], (3,)),
+                    quat_wxyz=_quat_wxyz(f"{where}.quat_xyzw", j["quat_xyzw"]),
+                    axis=axis / np.linalg.norm(axis),
+                    lower=lower,
+                    upper=upper,
+                    limited=j["limited"],
+                    stiffness=float(j["stiffness"]),
+                    damping=float(j["damping"]),
+                    max_force=float(j["max_force"]),
+                    armature=float(j["armature"]),
+                    action=action,
+                    coupled_to=coupled,
+                    ratio=ratio,
+                )
+            )
         children = [j.child for j in joints]
         if sorted(children) != list(range(1, len(links))):
             raise ValueError("hand_desc: every link but link 0 must be the child of exactly one joint")
-        for j in joints:
-            if j.coupled_to is not None and joints[j.coupled_to].action is None:
-                raise ValueError(f"hand_desc: joint {j.name!r} is coupled to a joint that is itself coupled")
+        for jt in joints:
+            if jt.coupled_to is not None and joints[jt.coupled_to].action is None:
+                raise ValueError(f"hand_desc: joint {jt.name!r} is coupled to a joint that is itself coupled")
         return cls(
             source=str(desc.get("source", "")),
             root_pos=finite_array("hand_desc.root_pos", desc["root_pos"], (3,)),
             wrist_offset=finite_array("hand_desc.wrist_offset", desc["wrist_offset"], (3,)),
             link_linear_damping=float(desc["link_linear_damping"]),
             link_angular_damping=float(desc["link_angular_damping"]),
-            links=links, joints=joints)
-
-    def is_wrist(self, j: HandJoint) -> bool:
-        """A virtual wrist joint: driven by one of the 6 wrist commands."""
-        return j.action is not None and j.action < NUM_WRIST_COMMANDS
-
-    def limited(self, j: HandJoint, params: "TaskParams") -> bool:
-        """Whether the engine enforces this joint's range (scene.rs): the finger joints always; the virtual
-        revolute joints only under the ``wrist_angle_limits`` quirk; the virtual prismatic joints never
-        (their ±5 m lies far outside the 1 m table)."""
-        if self.is_wrist(j):
-            return j.kind == "revolute" and params.wrist_angle_limits
-        return True
-
-    def targets(self, commands: np.ndarray, params: "TaskParams") -> np.ndarray:
-        """12-D commands (..., 12) → joint targets (..., J) by the task's rules (task-spec §4): the wrist
-        offset added to x, y, z, coupled = ratio × driver, virtual targets clamped to ±wrist_target_limit
-        and finger targets to their limits."""
-        c = np.asarray(commands, dtype=float)
-        out = np.empty(c.shape[:-1] + (len(self.joints),))
-        offset = np.zeros(12)
-        offset[0:3] = self.command_offset
-        for i, j in enumerate(self.joints):
-            if j.action is not None:
-                out[..., i] = c[..., j.action] + offset[j.action]
-        for i, j in enumerate(self.joints):
-            if j.coupled_to is not None:
-                out[..., i] = j.ratio * out[..., j.coupled_to]
-        lim = params.wrist_target_limit
-        lo = np.array([-lim if self.is_wrist(j) else j.lower for j in self.joints])
-        hi = np.array([lim if self.is_wrist(j) else j.upper for j in self.joints])
-        return np.clip(out, lo, hi)
+            links=links,
+            joints=joints,
+        )
 
 
 # --------------------------------------------------------------------------------------------------------
-# Object mass properties and spawn height
+# Object mass properties
 # --------------------------------------------------------------------------------------------------------
 
 
@@ -482,8 +414,9 @@ def _hull_mass_properties(points: np.ndarray) -> tuple[float, np.ndarray, np.nda
     return vol, centre + com_local, inertia
 
 
-def object_mass_properties(pieces: Sequence[np.ndarray], scale: float, density: float,
-                           mass: float, keep_density_inertia: bool) -> tuple[float, np.ndarray, np.ndarray]:
+def object_mass_properties(
+    pieces: Sequence[np.ndarray], scale: float, density: float, mass: float, keep_density_inertia: bool
+) -> tuple[float, np.ndarray, np.ndarray]:
     """(mass, com, inertia about the com) of a compound of convex pieces, in the object frame.
 
     The compound's mass properties are the sum of the pieces' at ``density`` (as PhysX and rapier sum
@@ -523,39 +456,74 @@ def rotation_wxyz(rotation: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------------------
-# MJCF generation
+# The model, built with mujoco.MjSpec
 # --------------------------------------------------------------------------------------------------------
 
 
-def _geom_xml(name: str, collider: dict[str, Any], where: str, assets: list[str], attrs: str) -> str:
+def _add_collider(spec, body, name: str, collider: dict[str, Any], where: str, **attrs: Any):
+    """One collider of the description as a geom of ``body`` (a hull becomes a mesh asset of its own)."""
+    mujoco = import_mujoco()
     pos = finite_array(f"{where}.pos", collider.get("pos", [0, 0, 0]), (3,))
     quat = _quat_wxyz(f"{where}.quat_xyzw", collider.get("quat_xyzw", [0, 0, 0, 1]))
     kind = collider.get("type")
-    frame = f'pos="{_fmt(pos)}" quat="{_fmt(quat)}"'
+    size = np.zeros(3)
     if kind == "hull":
         pts = np.asarray(collider.get("points"), dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 4 or not np.all(np.isfinite(pts)):
             raise ValueError(f"{where}.points: expected (V >= 4, 3) finite points, got shape {pts.shape}")
-        assets.append(f'<mesh name="{name}" vertex="{_fmt(pts)}" inertia="shell"/>')
-        return f'<geom name="{name}" type="mesh" mesh="{name}" {frame} {attrs}/>'
-    if kind == "box":
-        he = finite_array(f"{where}.half_extents", collider.get("half_extents"), (3,))
-        return f'<geom name="{name}" type="box" size="{_fmt(he)}" {frame} {attrs}/>'
-    if kind == "capsule":
-        r, hh = float(collider["radius"]), float(collider["half_height"])
-        return f'<geom name="{name}" type="capsule" size="{_fmt(r)} {_fmt(hh)}" {frame} {attrs}/>'
-    if kind == "sphere":
-        return f'<geom name="{name}" type="sphere" size="{_fmt(float(collider["radius"]))}" {frame} {attrs}/>'
-    raise ValueError(f"{where}.type: expected hull/box/capsule/sphere, got {kind!r}")
+        _add_mesh(spec, name, pts)
+        gtype = mujoco.mjtGeom.mjGEOM_MESH
+    elif kind == "box":
+        size = finite_array(f"{where}.half_extents", collider.get("half_extents"), (3,))
+        gtype = mujoco.mjtGeom.mjGEOM_BOX
+    elif kind == "capsule":
+        size[:2] = float(collider["radius"]), float(collider["half_height"])
+        gtype = mujoco.mjtGeom.mjGEOM_CAPSULE
+    elif kind == "sphere":
+        size[0] = float(collider["radius"])
+        gtype = mujoco.mjtGeom.mjGEOM_SPHERE
+    else:
+        raise ValueError(f"{where}.type: expected hull/box/capsule/sphere, got {kind!r}")
+    geom = body.add_geom(name=name, type=gtype, pos=pos, quat=quat, size=size, **attrs)
+    if kind == "hull":
+        geom.meshname = name
+    return geom
 
 
-def build_mjcf(hand_desc: dict[str, Any], task_config: dict[str, Any], object_pieces: Sequence[np.ndarray],
-               scale: float, rotation: np.ndarray, mass: float, friction: float, *,
-               friction_first_piece_only: bool | None = None, keep_density_inertia: bool | None = None,
-               noslip_iterations: int = NOSLIP_ITERATIONS) -> str:
-    """The MJCF text of one episode's scene. See the module docstring for every modelling choice;
-    ``noslip_iterations`` 0 is MuJoCo's soft (creeping) friction."""
-    spec = HandSpec.parse(hand_desc)
+def _add_mesh(spec, name: str, points: np.ndarray, maxhullvert: int = -1) -> None:
+    """A mesh asset whose convex hull MuJoCo collides with. Its inertia only places the mesh frame (every
+    moving body carries explicit inertials), and the shell rule never rejects a thin hull as the volume rule can."""
+    mujoco = import_mujoco()
+    mesh = spec.add_mesh(name=name, inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL, maxhullvert=maxhullvert)
+    mesh.uservert = np.ascontiguousarray(points, dtype=float).ravel()
+
+
+def _friction3(mu: float) -> list[float]:
+    return [mu, TORSION_FRICTION, ROLLING_FRICTION]
+
+
+def _full_inertia(inertia: np.ndarray) -> list[float]:
+    return [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+
+
+def build_spec(
+    hand_desc: dict[str, Any],
+    task_config: Mapping[str, Any],
+    object_pieces: Sequence[np.ndarray],
+    scale: float,
+    rotation: np.ndarray,
+    mass: float,
+    friction: float,
+    *,
+    combine_friction: FrictionCombine,
+    friction_first_piece_only: bool | None = None,
+    keep_density_inertia: bool | None = None,
+    noslip_iterations: int = NOSLIP_ITERATIONS,
+):
+    """The ``mujoco.MjSpec`` of one episode's scene (``build_model`` compiles it). See the module docstring
+    for every modelling choice; the arguments are ``build_model``'s."""
+    mujoco = import_mujoco()
+    hand = HandSpec.parse(hand_desc)
     tp = TaskParams.from_config(task_config)
     if not (math.isfinite(scale) and scale > 0):
         raise ValueError(f"scale: expected a finite number > 0, got {scale!r}")
@@ -570,152 +538,192 @@ def build_mjcf(hand_desc: dict[str, Any], task_config: dict[str, Any], object_pi
     keep_inertia = tp.keep_density_inertia if keep_density_inertia is None else keep_density_inertia
     quat_obj = rotation_wxyz(rotation)
 
-    h = tp.physics_dt / MJ_SUBSTEPS
-    # Mesh assets use inertia="shell": their inertia only places the mesh frame (every body carries an
-    # explicit <inertial>), and the shell rule never rejects a thin hull as MuJoCo's volume rule can.
-    solref = f"{_fmt(CONTACT_TIMECONST)} {_fmt(CONTACT_DAMPRATIO)}"
-    solimp = f"{_fmt(CONTACT_IMPEDANCE)} {_fmt(CONTACT_IMPEDANCE)} {_fmt(CONTACT_IMP_WIDTH)}"
-    assets: list[str] = []
-    use_pairs = tp.friction_combine != "max"
+    spec = mujoco.MjSpec()
+    spec.modelname = "dexwarp-crosscheck"
+    spec.compiler.degree = False
+    spec.compiler.autolimits = False
+    spec.memory = ARENA_BYTES
+    opt = spec.option
+    opt.timestep = tp.physics_dt / MJ_SUBSTEPS
+    opt.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.noslip_iterations = noslip_iterations
+    opt.gravity = [0.0, 0.0, -tp.gravity]
+    spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
+    spec.visual.headlight.diffuse = [0.6, 0.6, 0.6]
+    solref = [CONTACT_TIMECONST, CONTACT_DAMPRATIO]
+    solimp = [CONTACT_IMPEDANCE, CONTACT_IMPEDANCE, CONTACT_IMP_WIDTH]
+    default = spec.default
+    default.geom.condim = 3
+    default.geom.solref = solref
+    default.geom.solimp = np.r_[solimp, default.geom.solimp[3:]]
+    default.joint.solref_limit = solref
+    default.joint.solimp_limit = np.r_[solimp, default.joint.solimp_limit[3:]]
 
-    # hand bodies
+    world = spec.worldbody
+    world.add_light(pos=[0.0, -1.0, 2.0], dir=[0.0, 0.5, -1.0], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    world.add_geom(
+        name="ground",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0.0, 0.0, 1.0],
+        contype=_STATIC_BITS[0],
+        conaffinity=_STATIC_BITS[1],
+        friction=_friction3(tp.ground_friction),
+        rgba=_RGBA_GROUND,
+    )
+    table_half = np.asarray(tp.table_size) / 2
+    world.add_geom(
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[0.0, 0.0, table_half[2]],
+        size=table_half,
+        contype=_STATIC_BITS[0],
+        conaffinity=_STATIC_BITS[1],
+        friction=_friction3(tp.table_friction),
+        rgba=_RGBA_TABLE,
+    )
+
+    # hand bodies, depth first in the description's joint order
     children: dict[int, list[int]] = {}
     joint_of_child = {}
-    for k, j in enumerate(spec.joints):
+    for k, j in enumerate(hand.joints):
         children.setdefault(j.parent, []).append(j.child)
         joint_of_child[j.child] = k
     hand_geoms: list[str] = []
+    hand_attrs = dict(
+        contype=_HAND_BITS[0], conaffinity=_HAND_BITS[1], friction=_friction3(tp.hand_friction), rgba=_RGBA_HAND
+    )
 
-    def hand_attrs() -> str:
-        return (f'contype="{_HAND_BITS[0]}" conaffinity="{_HAND_BITS[1]}" '
-                f'friction="{_fmt(tp.hand_friction)} 0.005 0.0001" rgba="0.75 0.75 0.8 1"')
-
-    def body_xml(link_idx: int, depth: int) -> str:
-        link = spec.links[link_idx]
-        ind = "  " * depth
-        lines = []
+    def add_link(parent_body, link_idx: int) -> None:
+        link = hand.links[link_idx]
         name = f"hand/{link['name']}"
         if link_idx == 0:
-            lines.append(f'{ind}<body name="{name}" pos="{_fmt(spec.root_pos)}" gravcomp="1">')
+            body = parent_body.add_body(name=name, pos=hand.root_pos, gravcomp=1.0)
         else:
-            j = spec.joints[joint_of_child[link_idx]]
-            lines.append(f'{ind}<body name="{name}" pos="{_fmt(j.pos)}" quat="{_fmt(j.quat_wxyz)}" gravcomp="1">')
-            rng = (f'limited="true" range="{_fmt(j.lower)} {_fmt(j.upper)}"' if spec.limited(j, tp)
-                   else 'limited="false"')
-            jtype = "slide" if j.kind == "prismatic" else "hinge"
-            lines.append(f'{ind}  <joint name="hand/{j.name}" type="{jtype}" axis="{_fmt(j.axis)}" {rng} '
-                         f'armature="{_fmt(j.armature)}"/>')
+            j = hand.joints[joint_of_child[link_idx]]
+            body = parent_body.add_body(name=name, pos=j.pos, quat=j.quat_wxyz, gravcomp=1.0)
+            body.add_joint(
+                name=f"hand/{j.name}",
+                type=mujoco.mjtJoint.mjJNT_SLIDE if j.kind == "prismatic" else mujoco.mjtJoint.mjJNT_HINGE,
+                axis=j.axis,
+                armature=j.armature,
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE if j.limited else mujoco.mjtLimited.mjLIMITED_FALSE,
+                range=[j.lower, j.upper] if j.limited else [0.0, 0.0],
+            )
             m = float(link["mass"])
             inertia = np.asarray(link["inertia"], dtype=float)
             if m < MIN_LINK_MASS:
                 m = MIN_LINK_MASS
                 inertia = inertia + np.diag(np.maximum(MIN_LINK_INERTIA - np.diag(inertia), 0.0))
-            full = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
-            lines.append(f'{ind}  <inertial pos="{_fmt(link["com"])}" mass="{_fmt(m)}" fullinertia="{_fmt(full)}"/>')
+            body.explicitinertial = True
+            body.mass = m
+            body.ipos = np.asarray(link["com"], dtype=float)
+            body.fullinertia = _full_inertia(inertia)
         for c_idx, collider in enumerate(link["colliders"]):
             gname = f"hand/{link['name']}/{c_idx}"
             hand_geoms.append(gname)
-            lines.append(ind + "  " + _geom_xml(gname, collider, f"hand_desc.links[{link_idx}].colliders[{c_idx}]",
-                                                 assets, hand_attrs()))
+            _add_collider(spec, body, gname, collider, f"hand_desc.links[{link_idx}].colliders[{c_idx}]", **hand_attrs)
         for child in children.get(link_idx, []):
-            lines.append(body_xml(child, depth + 1))
-        lines.append(f"{ind}</body>")
-        return "\n".join(lines)
+            add_link(body, child)
 
-    hand_xml = body_xml(0, 2)
+    add_link(world, 0)
 
-    # object
-    mass_, com, inertia = object_mass_properties(object_pieces, scale, tp.object_density, mass, keep_inertia)
-    full = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
-    obj_lines = [f'    <body name="object" pos="{_fmt(PARK_POS)}" quat="{_fmt(quat_obj)}">',
-                 '      <freejoint name="object"/>',
-                 f'      <inertial pos="{_fmt(com)}" mass="{_fmt(mass_)}" fullinertia="{_fmt(full)}"/>']
-    # with explicit pairs the object geoms take part in those pairs only
-    obj_bits = (0, 0) if use_pairs else _OBJECT_BITS
-    piece_friction = []
-    for k, piece in enumerate(object_pieces):
-        mu = friction if (k == 0 or not first_only) else tp.other_pieces_friction
-        piece_friction.append(mu)
-        pts = np.asarray(piece, dtype=float) * scale
-        assets.append(f'<mesh name="object/{k}" vertex="{_fmt(pts)}" inertia="shell" '
-                      f'maxhullvert="{tp.object_hull_budget}"/>')
-        obj_lines.append(
-            f'      <geom name="object/{k}" type="mesh" mesh="object/{k}" contype="{obj_bits[0]}" '
-            f'conaffinity="{obj_bits[1]}" friction="{_fmt(mu)} 0.005 0.0001" rgba="0.95 0.55 0.2 1"/>')
-    obj_lines.append("    </body>")
-
-    table_half = np.asarray(tp.table_size) / 2
-    table_center = np.array([0.0, 0.0, table_half[2]])
-    static_attrs = f'contype="{_STATIC_BITS[0]}" conaffinity="{_STATIC_BITS[1]}"'
-    statics = [
-        f'    <geom name="ground" type="plane" size="0 0 1" {static_attrs} friction="{_fmt(tp.ground_friction)} 0.005 0.0001" rgba="0.35 0.4 0.45 1"/>',
-        f'    <geom name="table" type="box" pos="{_fmt(table_center)}" size="{_fmt(table_half)}" '
-        f'{static_attrs} friction="{_fmt(tp.table_friction)} 0.005 0.0001" rgba="0.55 0.45 0.35 1"/>',
+    # the object: pieces at the episode's friction, pairs where the engine's rule is not MuJoCo's maximum
+    piece_friction = [
+        friction if (k == 0 or not first_only) else tp.other_pieces_friction for k in range(len(object_pieces))
     ]
-
-    pairs: list[str] = []
+    others = [(g, tp.hand_friction) for g in hand_geoms] + [
+        ("table", tp.table_friction),
+        ("ground", tp.ground_friction),
+    ]
+    combined = [[float(combine_friction(mu, mu_other)) for _, mu_other in others] for mu in piece_friction]
+    use_pairs = any(
+        c != max(mu, mu_other) for mu, row in zip(piece_friction, combined) for c, (_, mu_other) in zip(row, others)
+    )
+    obj_mass, com, inertia = object_mass_properties(object_pieces, scale, tp.object_density, mass, keep_inertia)
+    obj = world.add_body(name="object", pos=list(PARK_POS), quat=quat_obj)
+    obj.add_freejoint(name="object")
+    obj.explicitinertial = True
+    obj.mass = obj_mass
+    obj.ipos = com
+    obj.fullinertia = _full_inertia(inertia)
+    obj_bits = (0, 0) if use_pairs else _OBJECT_BITS  # with explicit pairs the pieces take part in those only
+    for k, piece in enumerate(object_pieces):
+        _add_mesh(spec, f"object/{k}", np.asarray(piece, dtype=float) * scale, maxhullvert=tp.object_hull_budget)
+        obj.add_geom(
+            name=f"object/{k}",
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=f"object/{k}",
+            contype=obj_bits[0],
+            conaffinity=obj_bits[1],
+            friction=_friction3(piece_friction[k]),
+            rgba=_RGBA_OBJECT,
+        )
     if use_pairs:
-        # Explicit pairs carry the engine's combined friction, pair by pair.
-        others = [(g, tp.hand_friction) for g in hand_geoms] + [("table", tp.table_friction),
-                                                                 ("ground", tp.ground_friction)]
-        for k, mu in enumerate(piece_friction):
-            for g, mu_other in others:
-                mu_c = combine_friction(tp.friction_combine, mu, mu_other)
-                pairs.append(f'    <pair geom1="object/{k}" geom2="{g}" condim="3" '
-                             f'friction="{_fmt(mu_c)} {_fmt(mu_c)} 0.005 0.0001 0.0001" solref="{solref}" '
-                             f'solimp="{solimp}"/>')
+        for k, row in enumerate(combined):
+            for (g, _), mu_c in zip(others, row):
+                pair = spec.add_pair(
+                    geomname1=f"object/{k}",
+                    geomname2=g,
+                    condim=3,
+                    friction=[mu_c, mu_c, TORSION_FRICTION, ROLLING_FRICTION, ROLLING_FRICTION],
+                    solref=solref,
+                )
+                pair.solimp = np.r_[solimp, pair.solimp[3:]]
 
-    actuators = []
-    for j in spec.joints:
-        actuators.append(
-            f'    <general name="hand/{j.name}" joint="hand/{j.name}" gaintype="fixed" biastype="affine" '
-            f'gainprm="{_fmt(j.stiffness)}" biasprm="0 {_fmt(-j.stiffness)} {_fmt(-j.damping)}" ctrllimited="false"/>')
-
-    gx, gy, gz = 0.0, 0.0, -tp.gravity
-    contact_section = "  <contact>\n" + "\n".join(pairs) + "\n  </contact>\n" if pairs else ""
-    xml = f"""<mujoco model="dexwarp-crosscheck">
-  <compiler angle="radian" autolimits="false"/>
-  <option timestep="{_fmt(h)}" integrator="discrete" cone="elliptic" noslip_iterations="{noslip_iterations}" gravity="{_fmt(gx)} {_fmt(gy)} {_fmt(gz)}"/>
-  <size memory="64M"/>
-  <visual><headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/></visual>
-  <default>
-    <geom condim="3" solref="{solref}" solimp="{solimp}"/>
-    <joint solreflimit="{solref}" solimplimit="{solimp}"/>
-  </default>
-  <asset>
-    {chr(10).join('    ' + a for a in assets).lstrip()}
-  </asset>
-  <worldbody>
-    <light pos="0 -1 2" dir="0 0.5 -1" directional="true"/>
-{chr(10).join(statics)}
-{hand_xml}
-{chr(10).join(obj_lines)}
-  </worldbody>
-{contact_section}  <actuator>
-{chr(10).join(actuators)}
-  </actuator>
-</mujoco>
-"""
-    return xml
+    for j in hand.joints:
+        act = spec.add_actuator(
+            name=f"hand/{j.name}",
+            target=f"hand/{j.name}",
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE,
+        )
+        act.gainprm = np.r_[j.stiffness, np.zeros(len(act.gainprm) - 1)]
+        act.biasprm = np.r_[0.0, -j.stiffness, -j.damping, np.zeros(len(act.biasprm) - 3)]
+    return spec
 
 
-def build_model(hand_desc: dict[str, Any], task_config: dict[str, Any], object_pieces: Sequence[np.ndarray],
-                scale: float, rotation: np.ndarray, mass: float, friction: float, *,
-                friction_first_piece_only: bool | None = None, keep_density_inertia: bool | None = None,
-                noslip_iterations: int = NOSLIP_ITERATIONS):
-    """The MuJoCo model of one episode's scene, generated from the rapier engine's own description.
+def build_model(
+    hand_desc: dict[str, Any],
+    task_config: Mapping[str, Any],
+    object_pieces: Sequence[np.ndarray],
+    scale: float,
+    rotation: np.ndarray,
+    mass: float,
+    friction: float,
+    *,
+    combine_friction: FrictionCombine,
+    friction_first_piece_only: bool | None = None,
+    keep_density_inertia: bool | None = None,
+    noslip_iterations: int = NOSLIP_ITERATIONS,
+):
+    """The MuJoCo model (``mujoco.MjModel``) of one episode's scene, generated from the rapier engine's own
+    description.
 
-    ``hand_desc`` is ``engine.describe_hand()``; ``task_config`` the engine's task configuration (the
-    defaults of ``dexwarp_rs.default_task_config()`` with the same overrides, so the profile's quirks come
-    with it); ``object_pieces`` the object's convex pieces in the normalised mesh frame (as registered with
-    the engine), ``scale``/``rotation``/``mass``/``friction`` the episode's. ``friction_first_piece_only`` and
-    ``keep_density_inertia`` override the config's quirks; ``noslip_iterations`` as ``build_mjcf``.
+    ``hand_desc`` is ``engine.describe_hand()``; ``task_config`` the engine's effective task configuration
+    (``engine.task_config()``, so the profile's quirks come with it); ``combine_friction`` the engine's
+    friction rule (``engine.combine_friction``); ``object_pieces`` the object's convex pieces in the
+    normalised mesh frame (as the engine simulates them, ``engine.object_hulls``),
+    ``scale``/``rotation``/``mass``/``friction`` the episode's. ``friction_first_piece_only`` and
+    ``keep_density_inertia`` override the config's quirks; ``noslip_iterations`` 0 is MuJoCo's soft
+    (creeping) friction.
     """
-    mujoco = import_mujoco()
-    xml = build_mjcf(hand_desc, task_config, object_pieces, scale, rotation, mass, friction,
-                     friction_first_piece_only=friction_first_piece_only, keep_density_inertia=keep_density_inertia,
-                     noslip_iterations=noslip_iterations)
+    spec = build_spec(
+        hand_desc,
+        task_config,
+        object_pieces,
+        scale,
+        rotation,
+        mass,
+        friction,
+        combine_friction=combine_friction,
+        friction_first_piece_only=friction_first_piece_only,
+        keep_density_inertia=keep_density_inertia,
+        noslip_iterations=noslip_iterations,
+    )
     try:
-        return mujoco.MjModel.from_xml_string(xml)
+        return spec.compile()
     except ValueError as exc:
         raise ValueError(f"MuJoCo rejected the generated scene: {exc}") from exc

@@ -1,15 +1,18 @@
 """A folder of MuJoCo cross-check episodes, so a sweep of the rapier engine's settings runs MuJoCo once.
 
-The MuJoCo side of ``dexwarp crosscheck`` is a pure function of what it is given: the episode's generated
-MJCF (``mjmodel.build_mjcf`` of the hand description, the task parameters, the object's pieces, the
-episode's scale, rotation, mass, friction and the noslip sweeps), the task parameters the protocol reads
-(``mjmodel.TaskParams``), the commands and the spawn height. Rapier-only settings (``contact``, ``solver``,
-``divergence`` ...) change none of them, and MuJoCo runs on one thread, 1.4× slower per core than the engine
-(README "Speed"), so re-running it for every rapier variant is most of a sweep's time (README "Against
-MuJoCo"). Each entry's key hashes those inputs (not the MJCF text, which would cost a model build per hit) plus
+The MuJoCo side of ``dexwarp crosscheck`` is a pure function of what it is given: the episode's model
+(``mjmodel.build_model`` of the hand description, the physical task parameters ``mjmodel.TaskParams``, the
+object's pieces, the episode's scale, rotation, mass, friction, the engine's friction combination and the noslip
+sweeps), the commands, the spawn height, and the engine's task rules that ``mjepisode.run_episode`` calls (joint
+targets, spawn position, success latch, held rule). Rapier-only settings (``contact`` but its friction rule,
+``solver``, ``divergence`` ...) change none of them, and MuJoCo runs on one thread, 1.4× slower per core than the
+engine (README "Speed"), so re-running it for every rapier variant is most of a sweep's time (README "Against
+MuJoCo"). Each entry's key hashes those inputs (not the model, which would cost a model build per hit) plus
 the MuJoCo version and the source of ``mjmodel.py`` and ``mjepisode.py``, so a change to the MuJoCo model or
 protocol code invalidates every entry; a setting that does reach MuJoCo changes the key and the episode runs again.
-A hit therefore returns exactly what a fresh run would.
+The engine's rules enter the key through what they give for this episode (the joint targets of its commands, its
+spawn position, the combined frictions of its pieces) and, for the success and held rules, through the
+``criteria`` they read. A hit therefore returns exactly what a fresh run would.
 
 Entries are ``<key>.npz`` files (no pickles), written atomically; an entry that cannot be read is run again
 and rewritten, with a warning naming the file.
@@ -27,12 +30,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .. import _native
 from ..data import graspm3
 from ..data.objects import ObjectSet
 from . import mjepisode, mjmodel
 from .mjepisode import Episode
 
-CACHE_FORMAT = 1  # bump when the stored layout changes
+CACHE_FORMAT = 2  # bump when the stored layout or the key changes (2: the engine's rules in the key)
 _JSON_FIELDS = ("warnings",)  # dict-valued result fields, stored as JSON text
 
 
@@ -47,6 +51,7 @@ def _source_digest() -> str:
 class Scenario(Protocol):
     """What the cache reads of a ``crosscheck.Scenario`` (``crosscheck`` imports this module, not the reverse)."""
 
+    engine: _native.Engine
     hand_desc: dict[str, Any]
     task_config: dict[str, Any]
     objects: ObjectSet
@@ -68,22 +73,52 @@ class MujocoCache:
         self.misses = 0
 
     def key(self, scenario: Scenario, episode: Episode, record: bool) -> str:
-        """The hash of everything ``scenario.run_mujoco(episode, record)`` reads: the inputs of its MJCF
-        (``mjmodel.build_mjcf`` is a function of the hand description, the task parameters, the object's
-        pieces, the episode's scale / rotation / mass / friction and the noslip sweeps, and its code is in the
-        salt), the spawn height, the commands and whether the run records."""
-        params = dataclasses.asdict(mjmodel.TaskParams.from_config(scenario.task_config))
-        min_z = graspm3.spawn_min_z(scenario.objects.surface_points[episode.object_index], episode.rotation,
-                                 episode.scale)
+        """The hash of everything ``scenario.run_mujoco(episode, record)`` reads: the inputs of its model
+        (``mjmodel.build_model`` is a function of the hand description, the physical task parameters, the
+        object's pieces, the episode's scale / rotation / mass / friction, the combined frictions and the noslip
+        sweeps, and its code is in the salt), the spawn height and position, the commands and their joint
+        targets, the criteria of the success and held rules and whether the run records."""
+        engine, config = scenario.engine, scenario.task_config
+        params = mjmodel.TaskParams.from_config(config)
+        min_z = graspm3.spawn_min_z(
+            scenario.objects.surface_points[episode.object_index], episode.rotation, episode.scale
+        )
+        # what the engine's rules give for this episode (module docstring)
+        others = (params.hand_friction, params.table_friction, params.ground_friction)
+        combined = [
+            engine.combine_friction(mu, other)
+            for mu in (float(episode.friction), params.other_pieces_friction)
+            for other in others
+        ]
+        targets = engine.joint_targets(np.vstack([episode.reset_command[None], episode.plan]))
         h = hashlib.sha256(self._salt.encode())
-        for text in (json.dumps(params, sort_keys=True, default=list),
-                     json.dumps(scenario.hand_desc, sort_keys=True, default=list),
-                     repr((float(episode.scale), float(episode.mass), float(episode.friction),
-                           int(scenario.noslip_iterations), float(min_z), bool(record)))):
+        for text in (
+            json.dumps(dataclasses.asdict(params), sort_keys=True, default=list),
+            json.dumps(config["criteria"], sort_keys=True, default=list),
+            json.dumps(scenario.hand_desc, sort_keys=True, default=list),
+            repr(
+                (
+                    float(episode.scale),
+                    float(episode.mass),
+                    float(episode.friction),
+                    int(scenario.noslip_iterations),
+                    float(min_z),
+                    bool(record),
+                    combined,
+                    engine.episode_steps(len(episode.plan)),
+                )
+            ),
+        ):
             h.update(text.encode())
             h.update(b"\0")
-        for array in (*scenario.objects.pieces[episode.object_index], episode.reset_command, episode.plan,
-                      episode.rotation):
+        for array in (
+            *scenario.objects.pieces[episode.object_index],
+            episode.reset_command,
+            episode.plan,
+            episode.rotation,
+            targets,
+            engine.spawn_position(float(min_z)),
+        ):
             array = np.ascontiguousarray(array, dtype=np.float64)
             h.update(repr(array.shape).encode())
             h.update(array.tobytes())
@@ -126,7 +161,7 @@ class MujocoCache:
         return out
 
     def put(self, key: str, result: dict[str, Any]) -> None:
-        arrays = {}
+        arrays: dict[str, Any] = {}
         for name, value in result.items():
             if name in _JSON_FIELDS:
                 arrays[name] = np.array(json.dumps(value, sort_keys=True))

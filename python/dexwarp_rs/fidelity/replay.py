@@ -47,12 +47,23 @@ class ReplaySet:
         """The episodes ``idx`` (indices into this set), in that order."""
         idx = np.asarray(idx, dtype=np.int64)
         batch = engine_mod.Batch(**{k: v[idx] for k, v in self.batch.as_dict().items()})
-        return ReplaySet([self.names[i] for i in idx], self.traj_index[idx], batch,
-                         None if self.canon_phi is None else self.canon_phi[idx])
+        return ReplaySet(
+            [self.names[i] for i in idx],
+            self.traj_index[idx],
+            batch,
+            None if self.canon_phi is None else self.canon_phi[idx],
+        )
 
 
-def build(traj_dir: Path, names: list[str], ids: dict[str, int], profile: str, mass: float, friction: float,
-          max_per_object: int | None = None) -> ReplaySet:
+def build(
+    traj_dir: Path,
+    names: list[str],
+    ids: dict[str, int],
+    profile: str,
+    mass: float,
+    friction: float,
+    max_per_object: int | None = None,
+) -> ReplaySet:
     ep_names, idx, seqs, scale, rot, phi = [], [], [], [], [], []
     for name in names:
         raw = graspm3.load_trajectories(traj_dir / f"{name}.npy")
@@ -66,8 +77,7 @@ def build(traj_dir: Path, names: list[str], ids: dict[str, int], profile: str, m
             scale.append(traj.obj_scale[b])
             rot.append(traj.obj_rotmat[b])
             phi.append(yaw[b])
-    batch = engine_mod.Batch.replay([ids[n_] for n_ in ep_names], np.stack(seqs), scale, np.stack(rot), mass,
-                                    friction)
+    batch = engine_mod.Batch.replay([ids[n_] for n_ in ep_names], np.stack(seqs), scale, np.stack(rot), mass, friction)
     return ReplaySet(ep_names, np.array(idx), batch, np.array(phi))
 
 
@@ -76,8 +86,9 @@ def confusion(ours: np.ndarray, labels: list[str | None]) -> dict[str, Any]:
     lab = np.array([lbl if lbl in ("success", "failure") else "" for lbl in labels])
     known = lab != ""
     isaac = lab == "success"
-    m = {
-        "both_success": int(np.sum(known & isaac & ours)), "both_failure": int(np.sum(known & ~isaac & ~ours)),
+    m: dict[str, Any] = {
+        "both_success": int(np.sum(known & isaac & ours)),
+        "both_failure": int(np.sum(known & ~isaac & ~ours)),
         "dexwarp_success_isaac_failure": int(np.sum(known & ~isaac & ours)),
         "dexwarp_failure_isaac_success": int(np.sum(known & isaac & ~ours)),
     }
@@ -116,9 +127,9 @@ def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> d
         isaac_z = np.asarray(tr.object_z)
         k = min(len(z), len(isaac_z))
         err = z[:k] - isaac_z[:k]
-        rms.append(float(np.sqrt(np.mean(err ** 2))))
+        rms.append(float(np.sqrt(np.mean(err**2))))
         peak = int(np.argmax(isaac_z[:k]))
-        to_peak.append(float(np.sqrt(np.mean(err[:peak + 1] ** 2))))
+        to_peak.append(float(np.sqrt(np.mean(err[: peak + 1] ** 2))))
         drops.append(bool(isaac_z[peak] - isaac_z[k - 1] > ISAAC_DROP_M))
         off = ~(np.abs(err) <= DIVERGENCE_M)  # NaN (diverged) counts as off
         parted.append(int(np.argmax(off)) if off.any() else k)
@@ -131,22 +142,39 @@ def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> d
     finite = np.isfinite(rms_a)
     within = rms_a <= TRACE_TOLERANCE_M
     return {
-        "episodes": len(rms), "reproduced": float(rep.mean()),
-        "height_rms_m": {"median": float(np.median(rms_a[finite])), "mean": float(rms_a[finite].mean()),
-                         "diverged": int((~finite).sum()),
-                         "median_on_reproduced": float(np.median(rms_a[rep])) if rep.any() else None,
-                         "share_within_2cm_on_reproduced": float(np.mean(within[rep])) if rep.any() else None,
-                         "share_within_2cm_to_isaac_peak_on_reproduced":
-                             float(np.mean(peak_a[rep] <= TRACE_TOLERANCE_M)) if rep.any() else None},
-        "isaac_drops_after_lift": {"reproduced": int(np.sum(rep & drop)),
-                                   "reproduced_off_2cm": int(np.sum(rep & drop & ~within)),
-                                   "reproduced_off_2cm_all": int(np.sum(rep & ~within))},
-        "settled_abs_err_m": {"median": float(np.median(set_a)), "p90": float(np.quantile(set_a, 0.9)),
-                              "share_within_2mm": float(np.mean(set_a <= 0.002))},
+        "episodes": len(rms),
+        "reproduced": float(rep.mean()),
+        "height_rms_m": {
+            "median": float(np.median(rms_a[finite])),
+            "mean": float(rms_a[finite].mean()),
+            "diverged": int((~finite).sum()),
+            "median_on_reproduced": float(np.median(rms_a[rep])) if rep.any() else None,
+            "share_within_2cm_on_reproduced": float(np.mean(within[rep])) if rep.any() else None,
+            "share_within_2cm_to_isaac_peak_on_reproduced": float(np.mean(peak_a[rep] <= TRACE_TOLERANCE_M))
+            if rep.any()
+            else None,
+        },
+        "isaac_drops_after_lift": {
+            "reproduced": int(np.sum(rep & drop)),
+            "reproduced_off_2cm": int(np.sum(rep & drop & ~within)),
+            "reproduced_off_2cm_all": int(np.sum(rep & ~within)),
+        },
+        "settled_abs_err_m": {
+            "median": float(np.median(set_a)),
+            "p90": float(np.quantile(set_a, 0.9)),
+            "share_within_2mm": float(np.mean(set_a <= 0.002)),
+        },
         "first_frame_off_by_1cm": {
-            label: ({"quartiles": [float(q) for q in np.percentile(np.array(parted)[m], [25, 50, 75])],
-                     "episodes": int(m.sum())} if m.any() else None)
-            for label, m in (("reproduced", rep), ("missed", ~rep))},
+            label: (
+                {
+                    "quartiles": [float(q) for q in np.percentile(np.array(parted)[m], [25, 50, 75])],
+                    "episodes": int(m.sum()),
+                }
+                if m.any()
+                else None
+            )
+            for label, m in (("reproduced", rep), ("missed", ~rep))
+        },
     }
 
 
@@ -154,8 +182,13 @@ def trace_fidelity(rs: ReplaySet, res: dict[str, np.ndarray], traces: dict) -> d
 HOLD_FRAMES = slice(36, 56)
 
 
-def hold_metrics(joints: list[dict[str, Any]], plans: np.ndarray, lengths: np.ndarray, joint_trace: np.ndarray,
-                 contact_trace: np.ndarray) -> dict[str, np.ndarray]:
+def hold_metrics(
+    joints: list[dict[str, Any]],
+    plans: np.ndarray,
+    lengths: np.ndarray,
+    joint_trace: np.ndarray,
+    contact_trace: np.ndarray,
+) -> dict[str, np.ndarray]:
     """How the hand holds the object over HOLD_FRAMES, per episode (NaN where the trace is not finite there):
 
     * ``finger_gap_rad``: mean over those frames and the driven finger joints of commanded target − position
@@ -165,8 +198,11 @@ def hold_metrics(joints: list[dict[str, Any]], plans: np.ndarray, lengths: np.nd
 
     ``joints``: ``engine.describe_hand()["joints"]``; ``plans`` (E, L, 12) with ``lengths``; row k of the
     traces (E, L + 1, ·) is the state after plan frame k (row 0: after the warm-up)."""
-    driven = [(j, jt["command"]["action"]) for j, jt in enumerate(joints) if jt["kind"] == "revolute"
-              and "action" in jt["command"] and jt["command"]["action"] >= 6]
+    driven = [
+        (j, jt["command"]["action"])
+        for j, jt in enumerate(joints)
+        if jt["kind"] == "revolute" and "action" in jt["command"] and jt["command"]["action"] >= 6
+    ]
     frames = np.arange(joint_trace.shape[1])[HOLD_FRAMES]
     n = len(joint_trace)
     gap, force, depth = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
@@ -193,8 +229,20 @@ def hold_medians(hold: dict[str, np.ndarray], ok: np.ndarray) -> dict[str, float
 
 # --- states in the layout of isaac_success_states.npz -------------------------------------------------------------
 STATE_FRAMES = grasp_stats.FRAMES  # frames 0..69: row 0 = after the warm-up, row t = after control step t
-TARGET_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "thumb_cmc_yaw", "thumb_cmc_pitch", "index_mcp",
-                "middle_mcp", "ring_mcp", "pinky_mcp")
+TARGET_NAMES = (
+    "x",
+    "y",
+    "z",
+    "roll",
+    "pitch",
+    "yaw",
+    "thumb_cmc_yaw",
+    "thumb_cmc_pitch",
+    "index_mcp",
+    "middle_mcp",
+    "ring_mcp",
+    "pinky_mcp",
+)
 
 
 def hand_layout(hand: dict[str, Any], cfg: dict[str, Any]) -> dict[str, np.ndarray]:
@@ -221,18 +269,31 @@ def hand_layout(hand: dict[str, Any], cfg: dict[str, Any]) -> dict[str, np.ndarr
         raise ValueError(f"hand: command components {np.flatnonzero(target_dof < 0).tolist()} drive no joint")
     if target_dof[: grasp_stats.NUM_WRIST].tolist() != list(range(grasp_stats.NUM_WRIST)):
         # grasp_stats reads the hand base pose from DOFs 0..5 (Isaac's order)
-        raise ValueError(f"hand: the wrist commands drive joints {target_dof[:grasp_stats.NUM_WRIST].tolist()}, "
-                         f"expected the first {grasp_stats.NUM_WRIST} joints in order")
-    return {"dof_names": np.array([jt["name"] for jt in joints]), "target_names": np.array(TARGET_NAMES),
-            "target_dof": target_dof, "coupled_dof": np.array(coupled, dtype=np.int8),
-            "coupled_src_dof": np.array(src, dtype=np.int8), "coupled_ratio": np.array(ratio, dtype=np.float32),
-            "dof_lower": lower, "dof_upper": upper,
-            "wrist_z_offset": np.float32(cfg["scene"]["wrist_z_offset"]),
-            "hand_root_pos": np.array(cfg["scene"]["hand_root"], dtype=np.float32)}
+        raise ValueError(
+            f"hand: the wrist commands drive joints {target_dof[: grasp_stats.NUM_WRIST].tolist()}, "
+            f"expected the first {grasp_stats.NUM_WRIST} joints in order"
+        )
+    return {
+        "dof_names": np.array([jt["name"] for jt in joints]),
+        "target_names": np.array(TARGET_NAMES),
+        "target_dof": target_dof,
+        "coupled_dof": np.array(coupled, dtype=np.int8),
+        "coupled_src_dof": np.array(src, dtype=np.int8),
+        "coupled_ratio": np.array(ratio, dtype=np.float32),
+        "dof_lower": lower,
+        "dof_upper": upper,
+        "wrist_z_offset": np.array(cfg["scene"]["wrist_z_offset"], dtype=np.float32),
+        "hand_root_pos": np.array(cfg["scene"]["hand_root"], dtype=np.float32),
+    }
 
 
-def applied_targets(layout: dict[str, np.ndarray], reset_command: np.ndarray, plans: np.ndarray,
-                    lengths: np.ndarray, frames: int = STATE_FRAMES) -> np.ndarray:
+def applied_targets(
+    layout: dict[str, np.ndarray],
+    reset_command: np.ndarray,
+    plans: np.ndarray,
+    lengths: np.ndarray,
+    frames: int = STATE_FRAMES,
+) -> np.ndarray:
     """(E, frames, 12) the targets the engine applies: row 0 the reset command (held during the warm-up), row t
     plan frame t − 1; the wrist z offset added to z and each component clamped to its joint's target limits
     (as the engine does). Rows past an episode's plan are NaN."""
@@ -255,8 +316,9 @@ def _frames(trace: np.ndarray, frames: int = STATE_FRAMES) -> np.ndarray:
     return out
 
 
-def engine_states(rs: ReplaySet, res: dict[str, Any], layout: dict[str, np.ndarray],
-                  labels: graspm3.ReplayLabels | None) -> dict[str, np.ndarray]:
+def engine_states(
+    rs: ReplaySet, res: dict[str, Any], layout: dict[str, np.ndarray], labels: graspm3.ReplayLabels | None
+) -> dict[str, np.ndarray]:
     """The recorded episodes' states in the layout of ``isaac_success_states.npz`` (``../shared/data/README.md``),
     rows in episode order. The engine's ``trace_joint_pos`` is already in Isaac's DOF order (``dof_names``).
     Rows after a divergence are NaN (the engine's traces), and so are frames an episode did not reach.
@@ -291,7 +353,7 @@ def save_states(path: str | Path, states: dict[str, np.ndarray], meta: dict[str,
     """Write ``engine_states`` to an .npz (no pickle needed to read it), with ``meta`` as JSON."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, **states, meta=np.array(json.dumps(meta)))
+    np.savez_compressed(path, allow_pickle=False, **states, meta=np.array(json.dumps(meta)))
     return path
 
 
@@ -310,8 +372,9 @@ def piece0_area_share(pieces: list[np.ndarray] | tuple[np.ndarray, ...]) -> floa
     return float(areas[0] / sum(areas))
 
 
-def label_report(rs: ReplaySet, res: dict[str, Any], labels: graspm3.ReplayLabels,
-                 shares: dict[str, float]) -> dict[str, Any]:
+def label_report(
+    rs: ReplaySet, res: dict[str, Any], labels: graspm3.ReplayLabels, shares: dict[str, float]
+) -> dict[str, Any]:
     """On the labelled (success/failure) episodes: ``grasp_stats.label_metrics``, AUC of final and max lift,
     Spearman of per-object success rates (objects with >= MIN_LABELS_PER_OBJECT labels) and the success rates
     by first-piece surface share."""
@@ -320,29 +383,40 @@ def label_report(rs: ReplaySet, res: dict[str, Any], labels: graspm3.ReplayLabel
     isaac = np.array([x is not None and x.label == "success" for x in lab])
     ours = res["success"].astype(bool)
     out = grasp_stats.label_metrics(ours[known], isaac[known])
-    out["auc"] = {"final_lift": grasp_stats.auc(res["final_lift"][known], isaac[known]),
-                  "max_lift": grasp_stats.auc(res["max_lift"][known], isaac[known])}
+    out["auc"] = {
+        "final_lift": grasp_stats.auc(res["final_lift"][known], isaac[known]),
+        "max_lift": grasp_stats.auc(res["max_lift"][known], isaac[known]),
+    }
     names = np.array(rs.names)
     objs = [o for o in dict.fromkeys(rs.names) if int(np.sum(known & (names == o))) >= MIN_LABELS_PER_OBJECT]
     rate_i = np.array([isaac[known & (names == o)].mean() for o in objs])
     rate_o = np.array([ours[known & (names == o)].mean() for o in objs])
-    out["per_object_spearman"] = {"rho": grasp_stats.spearman(rate_o, rate_i) if objs else None,
-                                  "objects": len(objs), "min_labels": MIN_LABELS_PER_OBJECT}
+    out["per_object_spearman"] = {
+        "rho": grasp_stats.spearman(rate_o, rate_i) if objs else None,
+        "objects": len(objs),
+        "min_labels": MIN_LABELS_PER_OBJECT,
+    }
     bins = []
     share_bin = {o: int(np.searchsorted(SHARE_EDGES, v, side="right")) for o, v in shares.items()}
     ep_bin = np.array([share_bin.get(n, -1) for n in rs.names])
     for k, name in enumerate(SHARE_BINS):
         m = known & (ep_bin == k)
-        bins.append({"piece0_area_share": name, "objects": len({n for n, b in zip(rs.names, ep_bin) if b == k}),
-                     "labelled": int(m.sum()),
-                     "isaac_success_rate": float(isaac[m].mean()) if m.any() else None,
-                     "dexwarp_success_rate": float(ours[m].mean()) if m.any() else None})
+        bins.append(
+            {
+                "piece0_area_share": name,
+                "objects": len({n for n, b in zip(rs.names, ep_bin) if b == k}),
+                "labelled": int(m.sum()),
+                "isaac_success_rate": float(isaac[m].mean()) if m.any() else None,
+                "dexwarp_success_rate": float(ours[m].mean()) if m.any() else None,
+            }
+        )
     out["by_piece0_area_share"] = bins
     return out
 
 
-def grasp_comparison(engine_st: dict[str, np.ndarray], isaac_st: dict[str, np.ndarray] | None,
-                     pairs: list[tuple[str, int]]) -> dict[str, Any]:
+def grasp_comparison(
+    engine_st: dict[str, np.ndarray], isaac_st: dict[str, np.ndarray] | None, pairs: list[tuple[str, int]]
+) -> dict[str, Any]:
     """``grasp_stats`` of the engine's states on ``pairs`` (Isaac's successes replayed here), of the reproduced
     ones among them, and Isaac's own on the same pairs (those in its states file)."""
     eng = grasp_stats.select_pairs(engine_st, pairs)
@@ -356,8 +430,9 @@ def grasp_comparison(engine_st: dict[str, np.ndarray], isaac_st: dict[str, np.nd
     return out
 
 
-def failure_features(rs: ReplaySet, idx: np.ndarray, objs: objects.ObjectSet, hand: dict[str, Any],
-                     cfg: dict[str, Any]) -> list[dict[str, Any]]:
+def failure_features(
+    rs: ReplaySet, idx: np.ndarray, objs: objects.ObjectSet, hand: dict[str, Any], cfg: dict[str, Any]
+) -> list[dict[str, Any]]:
     """``grasp_stats.commanded_contacts`` of episodes ``idx``: the commanded trajectory (frame 0 the reset pose,
     then the plan) against the object's CoACD pieces at rest, (0, 0, table − min_z) with the episode's
     (canonicalised) rotation and scale; min_z from the surface samples (``graspm3.spawn_min_z``)."""
@@ -373,8 +448,11 @@ def failure_features(rs: ReplaySet, idx: np.ndarray, objs: objects.ObjectSet, ha
         scale, rot = float(b.scale[i]), b.rotation[i]
         pos = np.array([0.0, 0.0, top - graspm3.spawn_min_z(objs.surface_points[k], rot, scale)])
         cmds = np.concatenate([b.reset_command[i][None], b.plans[i, : b.lengths[i]]])
-        out.append(grasp_stats.commanded_contacts(hand, cmds, float(cfg["scene"]["wrist_z_offset"]), planes[name],
-                                                  scale, pos, rot))
+        out.append(
+            grasp_stats.commanded_contacts(
+                hand, cmds, float(cfg["scene"]["wrist_z_offset"]), planes[name], scale, pos, rot
+            )
+        )
     return out
 
 
@@ -382,49 +460,78 @@ def subset_report(features: list[dict[str, Any]], ours: np.ndarray, isaac: np.nd
     """Per subset of ``grasp_stats.FAILURE_SUBSETS``: its size, Isaac's and the engine's success rates."""
     masks = {"all": np.ones(len(features), dtype=bool), **grasp_stats.subset_masks(features)}
     desc = {"all": "all labelled", **dict(grasp_stats.FAILURE_SUBSETS)}
-    return {k: {"description": desc[k], "n": int(m.sum()),
-                "isaac_success_rate": float(isaac[m].mean()) if m.any() else None,
-                "dexwarp_success_rate": float(ours[m].mean()) if m.any() else None} for k, m in masks.items()}
+    return {
+        k: {
+            "description": desc[k],
+            "n": int(m.sum()),
+            "isaac_success_rate": float(isaac[m].mean()) if m.any() else None,
+            "dexwarp_success_rate": float(ours[m].mean()) if m.any() else None,
+        }
+        for k, m in masks.items()
+    }
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="the challenge's demo filter: replay trajectories open-loop",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "replay",
+        help="the challenge's demo filter: replay trajectories open-loop",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     g3 = paths.graspm3_dir()
     p.add_argument("--hand", help="hand URDF (default: official URDF under $DEXWARP_DATA, else the built-in hand)")
     p.add_argument("--meshdata", default=str(g3 / "meshdata") if g3 else None, help="GraspM3 meshdata folder")
-    p.add_argument("--trajectories", default=str(g3 / "trajectories") if g3 else None,
-                   help="GraspM3 trajectories folder")
+    p.add_argument(
+        "--trajectories", default=str(g3 / "trajectories") if g3 else None, help="GraspM3 trajectories folder"
+    )
     p.add_argument("--objects", nargs="*", help="object names (default: all in --trajectories)")
     p.add_argument("--labels", help="isaac_replay_labels.json, for agreement with Isaac Gym")
     p.add_argument("--traces", help="isaac_success_traces.json, for height-trace fidelity on Isaac's successes")
     p.add_argument("--profile", default="challenge", choices=("physical", "challenge"))
     p.add_argument("--config", help="JSON file of task-config overrides")
     p.add_argument("--max-per-object", type=int, default=None)
-    p.add_argument("--half", choices=("A", "B", "all"), default="all",
-                   help="replay only a fixed half of the objects (grasp_stats.object_half over every object in "
-                        "--trajectories: sorted, permuted with --half-seed, A = the first half): choose settings "
-                        "on A, report on both")
+    p.add_argument(
+        "--half",
+        choices=("A", "B", "all"),
+        default="all",
+        help="replay only a fixed half of the objects (grasp_stats.object_half over every object in "
+        "--trajectories: sorted, permuted with --half-seed, A = the first half): choose settings "
+        "on A, report on both",
+    )
     p.add_argument("--half-seed", type=int, default=grasp_stats.HALF_SEED, help="seed of --half's permutation")
-    p.add_argument("--stride", type=int, default=1,
-                   help="replay every STRIDE-th episode: of the labelled (success/failure) ones with --labels, "
-                        "as benchmarks/fidelity_sweep.py does, else of all")
-    p.add_argument("--save-states", help="write every replayed episode's states to this .npz, in the layout of "
-                                          "isaac_success_states.npz (frames 0..69, NaN where not simulated)")
-    p.add_argument("--isaac-states", default=str(g3 / "isaac_success_states.npz") if g3 else None,
-                   help="Isaac's recorded states (isaac_success_states.npz): its in-grasp statistics next to "
-                        "ours (skipped when the file is missing)")
-    p.add_argument("--no-failure-features", action="store_true",
-                   help="skip the commanded-geometry subsets of isaac-failure-features.md (forward kinematics "
-                        "of every labelled episode)")
+    p.add_argument(
+        "--stride",
+        type=int,
+        default=1,
+        help="replay every STRIDE-th episode: of the labelled (success/failure) ones with --labels, "
+        "as benchmarks/fidelity_sweep.py does, else of all",
+    )
+    p.add_argument(
+        "--save-states",
+        help="write every replayed episode's states to this .npz, in the layout of "
+        "isaac_success_states.npz (frames 0..69, NaN where not simulated)",
+    )
+    p.add_argument(
+        "--isaac-states",
+        default=str(g3 / "isaac_success_states.npz") if g3 else None,
+        help="Isaac's recorded states (isaac_success_states.npz): its in-grasp statistics next to "
+        "ours (skipped when the file is missing)",
+    )
+    p.add_argument(
+        "--no-failure-features",
+        action="store_true",
+        help="skip the commanded-geometry subsets of isaac-failure-features.md (forward kinematics "
+        "of every labelled episode)",
+    )
     p.add_argument("--num-threads", type=int, default=None)
     p.add_argument("--json", dest="json_path", help="write the report to this JSON file")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
 
 
-def select_objects(all_names: list[str], requested: list[str] | None, half: str, seed: int
-                   ) -> tuple[list[str], list[str] | None]:
+def select_objects(
+    all_names: list[str], requested: list[str] | None, half: str, seed: int
+) -> tuple[list[str], list[str] | None]:
     """The objects to replay: ``requested`` (default all), restricted to ``half`` "A" or "B" of
     ``grasp_stats.object_half(all_names, seed)`` (the halves of the whole folder, so they do not depend on
     ``requested``); also that half's names (None for "all")."""
@@ -450,8 +557,9 @@ def select_episodes(rs: ReplaySet, labels: graspm3.ReplayLabels | None, stride: 
         return rs
     if labels is not None:
         lab = [labels.get(n, int(b)) for n, b in zip(rs.names, rs.traj_index)]
-        idx = np.array([i for i, x in enumerate(lab) if x is not None and x.label in ("success", "failure")],
-                       dtype=np.int64)
+        idx = np.array(
+            [i for i, x in enumerate(lab) if x is not None and x.label in ("success", "failure")], dtype=np.int64
+        )
     else:
         idx = np.arange(len(rs.names))
     return rs.subset(idx[::stride])
@@ -470,8 +578,15 @@ def run(args: argparse.Namespace) -> int:
     cfg = engine.task_config()
     hand = engine.describe_hand()
     labels = graspm3.load_labels(args.labels) if args.labels else None
-    rs = build(traj_dir, names, ids, args.profile, cfg["object"]["default_mass"], cfg["object"]["default_friction"],
-               args.max_per_object)
+    rs = build(
+        traj_dir,
+        names,
+        ids,
+        args.profile,
+        cfg["object"]["default_mass"],
+        cfg["object"]["default_friction"],
+        args.max_per_object,
+    )
     rs = select_episodes(rs, labels, args.stride)
     traces = graspm3.load_success_traces(args.traces) if args.traces else {}
     lab = [labels.get(n, int(b)) if labels is not None else None for n, b in zip(rs.names, rs.traj_index)]
@@ -480,35 +595,74 @@ def run(args: argparse.Namespace) -> int:
     record = np.array([(n, b) in traces for n, b in zip(rs.names, rs.traj_index.tolist())], dtype=bool) | isaac_ok
     if args.save_states:
         record[:] = True
-    print(f"hand: {hand_label}; profile {args.profile}; {len(rs.names)} trajectories of {len(names)} objects"
-          + (f" (half {args.half})" if half_names is not None else "")
-          + (f" (--stride {args.stride}: every {args.stride}-th {'labelled ' if labels is not None else ''}one)"
-             if args.stride > 1 else ""))
-    res = engine_mod.rollout_chunks(engine, rs.batch, record=record if record.any() else None,
-                                    num_threads=args.num_threads, progress=not args.no_progress, desc="replay")
+    print(
+        f"hand: {hand_label}; profile {args.profile}; {len(rs.names)} trajectories of {len(names)} objects"
+        + (f" (half {args.half})" if half_names is not None else "")
+        + (
+            f" (--stride {args.stride}: every {args.stride}-th {'labelled ' if labels is not None else ''}one)"
+            if args.stride > 1
+            else ""
+        )
+    )
+    res = engine_mod.rollout_chunks(
+        engine,
+        rs.batch,
+        record=record if record.any() else None,
+        num_threads=args.num_threads,
+        progress=not args.no_progress,
+        desc="replay",
+    )
     success, held = res["success"].astype(bool), res["held"].astype(bool)
-    episodes = [{"object": n, "traj_index": int(b), "success": bool(s), "held": bool(h),
-                 "final_lift_m": float(fl), "max_lift_m": float(ml), "status": r or "ok",
-                 **({"isaac_label": x.label if x is not None else None} if labels is not None else {})}
-                for n, b, s, h, fl, ml, r, x in zip(rs.names, rs.traj_index, success, held, res["final_lift"],
-                                                     res["max_lift"], res["status_reason"], lab)]
+    episodes = [
+        {
+            "object": n,
+            "traj_index": int(b),
+            "success": bool(s),
+            "held": bool(h),
+            "final_lift_m": float(fl),
+            "max_lift_m": float(ml),
+            "status": r or "ok",
+            **({"isaac_label": x.label if x is not None else None} if labels is not None else {}),
+        }
+        for n, b, s, h, fl, ml, r, x in zip(
+            rs.names, rs.traj_index, success, held, res["final_lift"], res["max_lift"], res["status_reason"], lab
+        )
+    ]
     ep_names = np.array(rs.names)
     per_object = {}
     for name in dict.fromkeys(rs.names):
         m = ep_names == name
-        entry = {"episodes": int(m.sum()), "success_rate": float(success[m].mean()), "held_rate": float(held[m].mean())}
+        entry: dict[str, Any] = {
+            "episodes": int(m.sum()),
+            "success_rate": float(success[m].mean()),
+            "held_rate": float(held[m].mean()),
+        }
         if labels is not None:
             known = [x.label for x, mi in zip(lab, m) if mi and x is not None and x.label in ("success", "failure")]
             entry["isaac_success_rate"] = (sum(x == "success" for x in known) / len(known)) if known else None
         per_object[name] = entry
-    overall: dict[str, Any] = {"episodes": len(rs.names), "success_rate": float(success.mean()),
-                               "held_rate": float(held.mean()), "diverged": int(np.sum(res["status"] != 0)),
-                               "agreement_with_labels": None}
-    report: dict[str, Any] = {"hand": hand_label, "profile": args.profile,
-                              "selection": {"half": args.half, "half_seed": args.half_seed, "stride": args.stride,
-                                            "max_per_object": args.max_per_object, "objects": len(names),
-                                            **({"half_objects": half_names} if half_names is not None else {})},
-                              "overall": overall, "per_object": per_object, "episodes": episodes}
+    overall: dict[str, Any] = {
+        "episodes": len(rs.names),
+        "success_rate": float(success.mean()),
+        "held_rate": float(held.mean()),
+        "diverged": int(np.sum(res["status"] != 0)),
+        "agreement_with_labels": None,
+    }
+    report: dict[str, Any] = {
+        "hand": hand_label,
+        "profile": args.profile,
+        "selection": {
+            "half": args.half,
+            "half_seed": args.half_seed,
+            "stride": args.stride,
+            "max_per_object": args.max_per_object,
+            "objects": len(names),
+            **({"half_objects": half_names} if half_names is not None else {}),
+        },
+        "overall": overall,
+        "per_object": per_object,
+        "episodes": episodes,
+    }
     layout = hand_layout(hand, cfg)
     states = engine_states(rs, res, layout, labels) if "trace_index" in res else None
     if labels is not None:
@@ -525,17 +679,23 @@ def run(args: argparse.Namespace) -> int:
             report["grasp_stats"] = grasp_comparison(states, isaac_states, pairs)
             report["grasp_stats"]["isaac_states_file"] = args.isaac_states if isaac_states is not None else None
         if not args.no_failure_features:
-            known = np.flatnonzero([x is not None and x.label in ("success", "failure") for x in lab])
-            feats = failure_features(rs, known, objs, hand, cfg)
-            report["failure_subsets"] = subset_report(feats, success[known], isaac_ok[known])
+            labelled = np.flatnonzero([x is not None and x.label in ("success", "failure") for x in lab])
+            feats = failure_features(rs, labelled, objs, hand, cfg)
+            report["failure_subsets"] = subset_report(feats, success[labelled], isaac_ok[labelled])
     if traces:
         report["isaac_success_traces"] = trace_fidelity(rs, res, traces)
     if args.save_states:
-        meta = {"source": f"dexwarp replay, profile {args.profile}", "hand": hand_label, "config_overrides": overrides,
-                "frames": "t = 0..69; t = 0 the state after the warm-up, t >= 1 after replay step t; target[t] the "
-                          "target applied in that step (target[0]: the reset target), wrist z offset added, clamped",
-                "nan": "rows after a divergence and frames an episode did not reach are NaN",
-                "label": "Isaac's label from --labels ('' where none)", "units": "metres, radians; quaternions xyzw"}
+        assert states is not None, "the trace is recorded whenever --save-states is given"
+        meta = {
+            "source": f"dexwarp replay, profile {args.profile}",
+            "hand": hand_label,
+            "config_overrides": overrides,
+            "frames": "t = 0..69; t = 0 the state after the warm-up, t >= 1 after replay step t; target[t] the "
+            "target applied in that step (target[0]: the reset target), wrist z offset added, clamped",
+            "nan": "rows after a divergence and frames an episode did not reach are NaN",
+            "label": "Isaac's label from --labels ('' where none)",
+            "units": "metres, radians; quaternions xyzw",
+        }
         save_states(args.save_states, states, meta)
         report["states_file"] = args.save_states
     print_report(report)
@@ -551,62 +711,96 @@ def _fmt(v: float | None, spec: str = ".3f", scale: float = 1.0) -> str:
 def print_report(report: dict[str, Any]) -> None:
     """The summary lines of a replay report."""
     overall = report["overall"]
-    print(f"success {overall['success_rate']:.1%}  held {overall['held_rate']:.1%}  "
-          f"diverged {overall['diverged']}  ({overall['episodes']} episodes)")
+    print(
+        f"success {overall['success_rate']:.1%}  held {overall['held_rate']:.1%}  "
+        f"diverged {overall['diverged']}  ({overall['episodes']} episodes)"
+    )
     c = report.get("labels")
     if c is not None and c["labelled"]:
-        print(f"vs Isaac on {c['labelled']} labelled: agreement {c['agreement']:.1%}; Isaac success "
-              f"{c['isaac_success_rate']:.1%} vs dexwarp {c['dexwarp_success_rate_on_labelled']:.1%}; "
-              f"confusion (both ok {c['both_success']}, both fail {c['both_failure']}, dexwarp-only "
-              f"{c['dexwarp_success_isaac_failure']}, isaac-only {c['dexwarp_failure_isaac_success']})")
+        print(
+            f"vs Isaac on {c['labelled']} labelled: agreement {c['agreement']:.1%}; Isaac success "
+            f"{c['isaac_success_rate']:.1%} vs dexwarp {c['dexwarp_success_rate_on_labelled']:.1%}; "
+            f"confusion (both ok {c['both_success']}, both fail {c['both_failure']}, dexwarp-only "
+            f"{c['dexwarp_success_isaac_failure']}, isaac-only {c['dexwarp_failure_isaac_success']})"
+        )
         sp = c["per_object_spearman"]
-        print(f"  success recall {_fmt(c['success_recall'])}, failure recall {_fmt(c['failure_recall'])}, balanced "
-              f"accuracy {_fmt(c['balanced_accuracy'])}; AUC final lift {_fmt(c['auc']['final_lift'])}, max lift "
-              f"{_fmt(c['auc']['max_lift'])}; per-object Spearman {_fmt(sp['rho'])} ({sp['objects']} objects "
-              f"with >= {sp['min_labels']} labels)")
-        print("  by first-piece area share: " + "; ".join(
-            f"{b['piece0_area_share']} ({b['objects']} obj, {b['labelled']}): Isaac "
-            f"{_fmt(b['isaac_success_rate'], '.2f')} / dexwarp {_fmt(b['dexwarp_success_rate'], '.2f')}"
-            for b in c["by_piece0_area_share"]))
+        print(
+            f"  success recall {_fmt(c['success_recall'])}, failure recall {_fmt(c['failure_recall'])}, balanced "
+            f"accuracy {_fmt(c['balanced_accuracy'])}; AUC final lift {_fmt(c['auc']['final_lift'])}, max lift "
+            f"{_fmt(c['auc']['max_lift'])}; per-object Spearman {_fmt(sp['rho'])} ({sp['objects']} objects "
+            f"with >= {sp['min_labels']} labels)"
+        )
+        print(
+            "  by first-piece area share: "
+            + "; ".join(
+                f"{b['piece0_area_share']} ({b['objects']} obj, {b['labelled']}): Isaac "
+                f"{_fmt(b['isaac_success_rate'], '.2f')} / dexwarp {_fmt(b['dexwarp_success_rate'], '.2f')}"
+                for b in c["by_piece0_area_share"]
+            )
+        )
     gs = report.get("grasp_stats")
     if gs is not None:
         cols = [(k, gs.get(k)) for k in ("dexwarp", "dexwarp_reproduced", "isaac")]
         cols = [(k, v) for k, v in cols if v is not None]
-        print(f"  in-grasp statistics on {gs['pairs']} Isaac successes: " + " | ".join(
-            f"{k} (n {v['episodes']}, held {v['held']})" for k, v in cols))
-        for key, label, spec, scale in (("rotation_34_40_deg", "rotation 34→40 (deg, held)", ".1f", 1.0),
-                                        ("rotation_in_hand_34_40_deg", "  in the hand (deg)", ".1f", 1.0),
-                                        ("slip_in_hand_34_40_mm", "slip in the hand 34→40 (mm, held)", ".1f", 1.0),
-                                        ("rel_z_34_40_mm", "object z − hand z 34→40 (mm, held)", ".1f", 1.0),
-                                        ("late_slip_share", "|Δ rel z| 40→69 ≥ 2 cm (share)", ".2f", 1.0),
-                                        ("late_slip_share_3d", "  3-D in the hand (share)", ".2f", 1.0),
-                                        ("finger_gap_34_rad", "finger gap at 34 (rad, median)", ".3f", 1.0),
-                                        ("in_contact_gap_34_rad", "  in-contact fingers (rad)", ".3f", 1.0)):
+        print(
+            f"  in-grasp statistics on {gs['pairs']} Isaac successes: "
+            + " | ".join(f"{k} (n {v['episodes']}, held {v['held']})" for k, v in cols)
+        )
+        for key, label, spec, scale in (
+            ("rotation_34_40_deg", "rotation 34→40 (deg, held)", ".1f", 1.0),
+            ("rotation_in_hand_34_40_deg", "  in the hand (deg)", ".1f", 1.0),
+            ("slip_in_hand_34_40_mm", "slip in the hand 34→40 (mm, held)", ".1f", 1.0),
+            ("rel_z_34_40_mm", "object z − hand z 34→40 (mm, held)", ".1f", 1.0),
+            ("late_slip_share", "|Δ rel z| 40→69 ≥ 2 cm (share)", ".2f", 1.0),
+            ("late_slip_share_3d", "  3-D in the hand (share)", ".2f", 1.0),
+            ("finger_gap_34_rad", "finger gap at 34 (rad, median)", ".3f", 1.0),
+            ("in_contact_gap_34_rad", "  in-contact fingers (rad)", ".3f", 1.0),
+        ):
             print(f"    {label:40s} " + "  ".join(f"{_fmt(v[key], spec, scale):>8s}" for _, v in cols))
-        print(f"    {'finger gap at 40/50/60/69 (rad, held)':40s} " + "  ".join(
-            "/".join(_fmt(v["finger_gap_held_rad"][str(f)], ".3f") for f in (40, 50, 60, 69)) for _, v in cols))
+        print(
+            f"    {'finger gap at 40/50/60/69 (rad, held)':40s} "
+            + "  ".join(
+                "/".join(_fmt(v["finger_gap_held_rad"][str(f)], ".3f") for f in (40, 50, 60, 69)) for _, v in cols
+            )
+        )
     fs = report.get("failure_subsets")
     if fs is not None:
-        print("  commanded-geometry subsets (n: Isaac / dexwarp success): " + "; ".join(
-            f"{k} ({v['n']}: {_fmt(v['isaac_success_rate'], '.2f')} / {_fmt(v['dexwarp_success_rate'], '.2f')})"
-            for k, v in fs.items()))
+        print(
+            "  commanded-geometry subsets (n: Isaac / dexwarp success): "
+            + "; ".join(
+                f"{k} ({v['n']}: {_fmt(v['isaac_success_rate'], '.2f')} / {_fmt(v['dexwarp_success_rate'], '.2f')})"
+                for k, v in fs.items()
+            )
+        )
     t = report.get("isaac_success_traces")
     if t and t["episodes"]:
         h = t["height_rms_m"]
-        rep_rms = (f" (reproduced: {h['median_on_reproduced'] * 100:.2f} cm, {h['share_within_2cm_on_reproduced']:.0%} "
-                   f"within 2 cm)") if h["median_on_reproduced"] is not None else ""
+        rep_rms = (
+            (
+                f" (reproduced: {h['median_on_reproduced'] * 100:.2f} cm, {h['share_within_2cm_on_reproduced']:.0%} "
+                f"within 2 cm)"
+            )
+            if h["median_on_reproduced"] is not None
+            else ""
+        )
         left_out = f", {h['diverged']} diverged left out" if h["diverged"] else ""
-        print(f"on {t['episodes']} Isaac successes: reproduced {t['reproduced']:.1%}; height RMS median "
-              f"{h['median'] * 100:.2f} cm{rep_rms}{left_out}; settled |dz| median "
-              f"{t['settled_abs_err_m']['median'] * 1000:.2f} mm (within 2 mm: {t['settled_abs_err_m']['share_within_2mm']:.1%})")
+        print(
+            f"on {t['episodes']} Isaac successes: reproduced {t['reproduced']:.1%}; height RMS median "
+            f"{h['median'] * 100:.2f} cm{rep_rms}{left_out}; settled |dz| median "
+            f"{t['settled_abs_err_m']['median'] * 1000:.2f} mm (within 2 mm: {t['settled_abs_err_m']['share_within_2mm']:.1%})"
+        )
         dr = t["isaac_drops_after_lift"]
         if h["share_within_2cm_to_isaac_peak_on_reproduced"] is not None:
-            print(f"  reproduced but > 2 cm off ({dr['reproduced_off_2cm_all']}): Isaac drops the object after lifting it "
-                  f"in {dr['reproduced_off_2cm']}; up to Isaac's peak height "
-                  f"{h['share_within_2cm_to_isaac_peak_on_reproduced']:.0%} of the reproduced are within 2 cm")
+            print(
+                f"  reproduced but > 2 cm off ({dr['reproduced_off_2cm_all']}): Isaac drops the object after lifting it "
+                f"in {dr['reproduced_off_2cm']}; up to Isaac's peak height "
+                f"{h['share_within_2cm_to_isaac_peak_on_reproduced']:.0%} of the reproduced are within 2 cm"
+            )
         for label, f in t["first_frame_off_by_1cm"].items():
             if f is not None:
-                print(f"  {label} ({f['episodes']}): height first > 1 cm off Isaac's at frame "
-                      f"{f['quartiles'][1]:.0f} (quartiles {f['quartiles'][0]:.0f}–{f['quartiles'][2]:.0f})")
+                print(
+                    f"  {label} ({f['episodes']}): height first > 1 cm off Isaac's at frame "
+                    f"{f['quartiles'][1]:.0f} (quartiles {f['quartiles'][0]:.0f}–{f['quartiles'][2]:.0f})"
+                )
     if report.get("states_file"):
         print(f"states of {overall['episodes']} episodes written to {report['states_file']}")

@@ -30,6 +30,7 @@ __all__ = [
     "demo_record",
     "demo_from_record",
     "atomic_torch_save",
+    "checkpoint_file",
     "load_checkpoint",
     "recorded_file",
     "export_model",
@@ -77,13 +78,24 @@ def demo_from_record(record: dict) -> Demo:
     return d
 
 
-
 def atomic_torch_save(obj: Any, path: Path) -> None:
     """Write through a temporary file and `os.replace`, so a crash never leaves a truncated checkpoint."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     torch.save(obj, tmp)
     os.replace(tmp, path)
+
+
+def checkpoint_file(path: str | os.PathLike[str]) -> Path:
+    """The file to read for `path`: the file itself, or in a folder its `MODEL_FILE` (an exported model, e.g.
+    `models/graspm3-sample/`), else its `CHECKPOINT_FILE` (a run folder)."""
+    path = Path(path)
+    if not path.is_dir():
+        return path
+    for name in (MODEL_FILE, CHECKPOINT_FILE):
+        if (path / name).is_file():
+            return path / name
+    raise FileNotFoundError(f"{path}: a folder without {MODEL_FILE} or {CHECKPOINT_FILE}")
 
 
 def load_checkpoint(path: str | os.PathLike[str], allow_model: bool = False) -> dict:
@@ -98,7 +110,9 @@ def load_checkpoint(path: str | os.PathLike[str], allow_model: bool = False) -> 
         raise ValueError(f"{path}: not a readable checkpoint: {e}") from None
     fmt = ckpt.get("format") if isinstance(ckpt, dict) else None
     if fmt == MODEL_FORMAT and not allow_model:
-        raise ValueError(f"{path}: an exported model (no optimiser or RNG state) cannot be resumed; resume from the run's {CHECKPOINT_FILE}")
+        raise ValueError(
+            f"{path}: an exported model (no optimiser or RNG state) cannot be resumed; resume from the run's {CHECKPOINT_FILE}"
+        )
     if fmt not in (CHECKPOINT_FORMAT, MODEL_FORMAT):
         raise ValueError(f"{path}: not a dexwarp checkpoint (expected format {CHECKPOINT_FORMAT!r})")
     return ckpt
@@ -115,7 +129,21 @@ def recorded_file(ref: str | os.PathLike[str] | None) -> Path | None:
 
 
 # What an exported model keeps of a checkpoint: everything evaluation reads, no optimiser or RNG state.
-MODEL_KEYS = ("iteration", "policy", "lr", "config", "demo", "encoder", "split", "data", "hand", "hand_path", "profile", "world_size", "versions")
+MODEL_KEYS = (
+    "iteration",
+    "policy",
+    "lr",
+    "config",
+    "demo",
+    "encoder",
+    "split",
+    "data",
+    "hand",
+    "hand_path",
+    "profile",
+    "world_size",
+    "versions",
+)
 # The run's files shipped next to an exported model.
 RUN_FILES = ("config.toml", "metrics.csv", "success.png", "train.log")
 
@@ -135,4 +163,3 @@ def export_model(checkpoint: str | os.PathLike[str], out_dir: str | os.PathLike[
         if (run_dir / name).is_file():
             shutil.copyfile(run_dir / name, out / name)
     return path
-

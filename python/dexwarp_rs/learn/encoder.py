@@ -129,7 +129,9 @@ def chamfer_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     auto-encoder literature uses).
     """
     if a.ndim != 3 or b.ndim != 3 or a.shape[-1] != 3 or b.shape[-1] != 3 or a.shape[0] != b.shape[0]:
-        raise ValueError(f"chamfer_distance: expected (B, N, 3) and (B, M, 3), got {tuple(a.shape)} and {tuple(b.shape)}")
+        raise ValueError(
+            f"chamfer_distance: expected (B, N, 3) and (B, M, 3), got {tuple(a.shape)} and {tuple(b.shape)}"
+        )
     # ‖a − b‖² by direct differences rather than the ‖a‖² − 2ab + ‖b‖² expansion, which cancels badly
     # for near-identical clouds (the regime the loss ends in).
     d2 = (a[:, :, None, :] - b[:, None, :, :]).pow(2).sum(-1)  # (B, N, M)
@@ -182,7 +184,9 @@ class FrozenPointEncoder:
         return module(x)
 
 
-def save_encoder(out_dir: str | Path, model: PointNetAutoEncoder, record: dict[str, Any], keep_decoder: bool = False) -> Path:
+def save_encoder(
+    out_dir: str | Path, model: PointNetAutoEncoder, record: dict[str, Any], keep_decoder: bool = False
+) -> Path:
     """Write the encoder weights and its JSON record into out_dir (atomically); returns the weight path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -194,7 +198,9 @@ def save_encoder(out_dir: str | Path, model: PointNetAutoEncoder, record: dict[s
     _atomic_torch_save(payload, path)
     if keep_decoder:
         dec = {k: v.detach().cpu().float() for k, v in model.decoder.state_dict().items()}
-        _atomic_torch_save({"format": ENCODER_FORMAT + "+decoder", "identity": identity, "state_dict": dec}, out_dir / DECODER_FILE)
+        _atomic_torch_save(
+            {"format": ENCODER_FORMAT + "+decoder", "identity": identity, "state_dict": dec}, out_dir / DECODER_FILE
+        )
     tmp = out_dir / (RECORD_FILE + ".tmp")
     tmp.write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
     os.replace(tmp, out_dir / RECORD_FILE)
@@ -213,10 +219,13 @@ def load_encoder(path: str | Path) -> FrozenPointEncoder:
     except Exception as e:  # torch raises several types for a corrupt or foreign file
         raise ValueError(f"{path}: not a readable encoder file: {e}") from None
     if not isinstance(payload, dict) or payload.get("format") != ENCODER_FORMAT:
-        raise ValueError(f"{path}: not a dexwarp encoder file (format tag {payload.get('format') if isinstance(payload, dict) else None!r}, expected {ENCODER_FORMAT!r})")
+        raise ValueError(
+            f"{path}: not a dexwarp encoder file (format tag {payload.get('format') if isinstance(payload, dict) else None!r}, expected {ENCODER_FORMAT!r})"
+        )
     try:
         raw = payload["config"]
-        cfg = EncoderConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+        fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
+        cfg = EncoderConfig(**fields)
         cfg.validate()
     except (TypeError, ConfigError) as e:
         raise ValueError(f"{path}: invalid encoder config: {e}") from None
@@ -245,7 +254,14 @@ class EmbeddingCache:
     def __call__(self, episodes: list[tuple[str, int]]) -> torch.Tensor:
         missing = [e for e in dict.fromkeys(episodes) if e not in self._cache]
         if missing:
-            clouds = np.stack([self.data.objects.point_cloud(name, n=self.encoder.num_points, scale=float(self.data.scale[name][t])) for name, t in missing])
+            clouds = np.stack(
+                [
+                    self.data.objects.point_cloud(
+                        name, n=self.encoder.num_points, scale=float(self.data.scale[name][t])
+                    )
+                    for name, t in missing
+                ]
+            )
             for key, row in zip(missing, self.encoder.embed(clouds)):
                 self._cache[key] = row
         return torch.stack([self._cache[e] for e in episodes])
@@ -287,7 +303,9 @@ def pretrain(
     clouds = [np.asarray(c, dtype=np.float64) for c in clouds]
     for i, c in enumerate(clouds):
         if c.ndim != 2 or c.shape[1] != 3 or c.shape[0] < enc_cfg.num_points or not np.all(np.isfinite(c)):
-            raise ValueError(f"clouds[{i}]: expected a finite (M, 3) array with M >= {enc_cfg.num_points}, got shape {c.shape}")
+            raise ValueError(
+                f"clouds[{i}]: expected a finite (M, 3) array with M >= {enc_cfg.num_points}, got shape {c.shape}"
+            )
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     model = PointNetAutoEncoder(enc_cfg).float()
@@ -332,9 +350,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Pretrain the PointNet auto-encoder (method.md §4) on the clouds of the built-in objects "
         "and, with --meshdata, of an object set; writes pointnet_encoder.pt and a JSON record.",
     )
-    p.add_argument("--meshdata", action="append", default=[], metavar="DIR", help="a GraspM3-layout meshdata folder (<name>/coacd/); repeatable")
+    p.add_argument(
+        "--meshdata",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a GraspM3-layout meshdata folder (<name>/coacd/); repeatable",
+    )
     p.add_argument("--no-builtin", action="store_true", help="do not include the built-in objects")
-    p.add_argument("--out", default="runs/encoder", metavar="DIR", help="output directory (default: runs/encoder; the shipped weights are in assets/encoder)")
+    p.add_argument(
+        "--out",
+        default="runs/encoder",
+        metavar="DIR",
+        help="output directory (default: runs/encoder; the shipped weights are in assets/encoder)",
+    )
     p.add_argument("--config", metavar="TOML", help="a run config; its [encoder] and [pretrain] tables are used")
     p.add_argument("--epochs", type=int, help="override pretrain.epochs")
     p.add_argument("--seed", type=int, help="override pretrain.seed")
@@ -357,7 +386,13 @@ def _collect_clouds(meshdata: list[str], builtin: bool) -> tuple[list[np.ndarray
     for object_set in sets:
         clouds.extend(np.asarray(p, dtype=np.float64) for p in object_set.surface_points)
         # the record ships with the weights: name the folder so that it means the same on another machine
-        data["sources"].append({"source": paths.portable_label(object_set.source), "objects": len(object_set), "names": list(object_set.names)})
+        data["sources"].append(
+            {
+                "source": paths.portable_label(object_set.source),
+                "objects": len(object_set),
+                "names": list(object_set.names),
+            }
+        )
     data["clouds"] = len(clouds)
     return clouds, data
 
@@ -391,4 +426,8 @@ def _run_pretrain(args: argparse.Namespace) -> int:
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items() if not (isinstance(v, float) and not math.isfinite(v))}
+    return {
+        k: list(v) if isinstance(v, tuple) else v
+        for k, v in d.items()
+        if not (isinstance(v, float) and not math.isfinite(v))
+    }

@@ -3,13 +3,20 @@
 One rollout per object and trajectory index, with the mean action tanh(μ(o)), in chunks of
 `EvalConfig.chunk` episodes so memory does not grow with the object count. Tracks:
 
-* easy: mass 20 g, friction 20 (the training physics);
+* easy: mass 20 g, friction 20 (the training physics: the engine's `object.default_mass` / `default_friction`,
+  which the checkpoint's task config or `--task-config` may move, unless `evaluate.easy_mass` / `easy_friction`
+  are set);
 * hard: per episode mass ~ U[20, 200] g and friction ~ U[1, 20], drawn once for the whole episode list
   from `EvalConfig.seed` (so the draws do not depend on the chunk size).
 
 Each chunk is observed once (reset + warm-up) and rolled out twice: with the policy's warp and with the
 zero action, the no-warp replay of the demo, which is the baseline in the same report. Objects are
 labelled train / held_out from the checkpoint's recorded split (anything else: "unseen").
+
+Objects: the built-in ones (or `--meshdata`/`--trajectories`), or mesh files (`--mesh`, or `meshes` of the
+`[evaluate]` table of the checkpoint's or `--config`'s run config): each normalised, decomposed (cached) and
+given episodes as the built-in shapes are (`shapes.mesh_objects`); with meshes, only they are evaluated unless
+`--objects` names more.
 
 Outputs: eval.json, per_object.csv and per_object.png (success per object, one bar group each) in --out
 (and the JSON also at --json):
@@ -18,7 +25,8 @@ Outputs: eval.json, per_object.csv and per_object.png (success per object, one b
      "hard": {...},
      "no_warp_baseline": {"easy": {...}, "hard": {...}},
      "per_object": {name: {"split", "trajectories", "easy": {...}, "hard": {...}, "no_warp_baseline": {...}}},
-     "checkpoint", "iteration", "data", "encoder", "demo", "hand", "evaluate"}
+     "easy_physics": {"mass", "friction"},
+     "checkpoint", "iteration", "data", "encoder", "demo", "hand", "task_config", "evaluate"}
 "checkpoint" and "data" are `paths.portable` references (reports are committed and read elsewhere).
 """
 
@@ -29,8 +37,10 @@ import csv
 import dataclasses
 import json
 import os
+from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 import torch
@@ -38,28 +48,118 @@ import torch
 from .. import _native
 from ..core import engine as engine_mod
 from ..core import paths
-from ..core.config import EvalConfig, RunConfig
+from ..core.config import EvalConfig, RunConfig, load_config
+from ..data import shapes
 from ..data.demo import Demo
-from ..data.episodes import TrainingData, load_training_data, observe, replay
-from .checkpoint import demo_from_record, load_checkpoint, recorded_file
-from .encoder import EmbeddingCache, load_encoder
+from ..data.episodes import Observed, TrainingData, load_training_data, observe, replay
+from .checkpoint import checkpoint_file, demo_from_record, load_checkpoint, recorded_file
+from .encoder import EmbeddingCache, FrozenPointEncoder, load_encoder
 from .policy import WarpPolicy
 
-__all__ = ["TRACKS", "track_physics", "evaluate", "summarise", "write_per_object_csv", "success_chart", "write_success_chart", "register"]
+__all__ = [
+    "TRACKS",
+    "TrainedPolicy",
+    "load_policy",
+    "policy_actions",
+    "track_physics",
+    "evaluate",
+    "summarise",
+    "write_per_object_csv",
+    "success_chart",
+    "write_success_chart",
+    "register",
+]
 
 TRACKS = ("easy", "hard")
 
 
-def track_physics(track: str, n: int, cfg: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(mass (n,), friction (n,)) of a track's n episodes (method.md §6)."""
+def track_physics(
+    track: str, n: int, cfg: EvalConfig, easy: tuple[float, float] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(mass (n,), friction (n,)) of a track's n episodes (method.md §6). `easy`: the engine's easy-track
+    (mass, friction) (`engine_mod.easy_physics`), used where `cfg.easy_mass` / `cfg.easy_friction` are unset."""
     if track == "easy":
-        return np.full(n, cfg.easy_mass), np.full(n, cfg.easy_friction)
+        mass, friction = cfg.easy_mass, cfg.easy_friction
+        if mass is None or friction is None:
+            if easy is None:
+                raise ValueError(
+                    "track_physics: evaluate.easy_mass / easy_friction are unset: pass the engine's (easy=)"
+                )
+            mass = easy[0] if mass is None else mass
+            friction = easy[1] if friction is None else friction
+        return np.full(n, float(mass)), np.full(n, float(friction))
     if track == "hard":
         rng = np.random.default_rng(cfg.seed)
-        mass = rng.uniform(*cfg.hard_mass_range, size=n)
-        friction = rng.uniform(*cfg.hard_friction_range, size=n)
-        return mass, friction
+        return rng.uniform(*cfg.hard_mass_range, size=n), rng.uniform(*cfg.hard_friction_range, size=n)
     raise ValueError(f"track: {track!r} is not one of {list(TRACKS)}")
+
+
+@dataclass
+class TrainedPolicy:
+    """A checkpoint or exported model ready to act (`load_policy`): its record, run config, frozen encoder,
+    demo, policy (in eval mode), the hand it runs with on this machine and the engine's TaskConfig overrides."""
+
+    path: Path  # the file read (`checkpoint_file`)
+    checkpoint: dict
+    config: RunConfig
+    encoder: FrozenPointEncoder
+    demo: Demo
+    policy: WarpPolicy
+    hand: str
+    task_config: dict[str, Any]
+
+    @property
+    def profile(self) -> str:
+        return self.checkpoint.get("profile") or "physical"
+
+    def make_engine(self) -> tuple[_native.Engine, str]:
+        """(engine, hand label): the checkpoint's profile with `task_config` over it."""
+        return engine_mod.make_engine(self.hand, {"profile": self.profile, **self.task_config})
+
+
+def load_policy(
+    checkpoint: str | os.PathLike[str],
+    *,
+    encoder: str | os.PathLike[str] | None = None,
+    hand: str | None = None,
+    task_config: str | os.PathLike[str] | None = None,
+) -> TrainedPolicy:
+    """The policy of a checkpoint or exported model (a file, or a folder holding one: `checkpoint_file`) as
+    `dexwarp eval` runs it. `encoder`: the weights if moved since training (their identity is checked);
+    `hand`: a hand URDF instead of the recorded one; `task_config`: a TaskConfig overrides file instead of the
+    checkpoint's (it may not set the profile, which is the checkpoint's)."""
+    path = checkpoint_file(checkpoint)
+    ckpt = load_checkpoint(path, allow_model=True)
+    cfg = RunConfig.from_dict(ckpt["config"], source=f"checkpoint {checkpoint}")
+    frozen = load_encoder(Path(encoder) if encoder else paths.locate_encoder(ckpt["encoder"]["path"]))
+    if frozen.identity != ckpt["encoder"]["identity"]:
+        raise ValueError(f"encoder {frozen.source} is not the one {checkpoint} was trained with")
+    demo = demo_from_record(ckpt["demo"])
+    policy = WarpPolicy(cfg.policy, frozen.latent_dim)
+    policy.load_state_dict(ckpt["policy"])
+    policy.eval()
+    # The hand the policy was trained with (recorded in the checkpoint) unless `hand` says otherwise: its
+    # label names it on this machine; hand_path (a reference, or absolute in older checkpoints) is the fallback.
+    hand = hand or paths.locate_hand(ckpt.get("hand", ""))
+    if hand is None and recorded_file(ckpt.get("hand_path")) is not None:
+        hand = str(recorded_file(ckpt["hand_path"]))
+    if hand is None:
+        raise FileNotFoundError(
+            f"{checkpoint} was trained with {ckpt.get('hand')!r}, which is not on this machine: pass --hand"
+        )
+    overrides = engine_mod.read_task_config(task_config) if task_config else dict(ckpt.get("task_config", {}))
+    if "profile" in overrides:
+        raise ValueError(
+            f"{task_config}: sets 'profile'; the profile is the checkpoint's ({ckpt.get('profile') or 'physical'})"
+        )
+    return TrainedPolicy(path, ckpt, cfg, frozen, demo, policy, hand, overrides)
+
+
+def policy_actions(policy: WarpPolicy, embed: EmbeddingCache, observed: Observed) -> np.ndarray:
+    """The deterministic actions tanh(μ(o)) (N, 12) of observed episodes (`episodes.observe`), float64."""
+    pose = torch.as_tensor(observed.pose, dtype=torch.get_default_dtype())
+    emb = embed(observed.episodes).to(pose.dtype)
+    return policy.mean_action(pose, emb).double().numpy()
 
 
 def _rates(success: np.ndarray, held: np.ndarray, diverged: np.ndarray) -> dict[str, Any]:
@@ -72,7 +172,9 @@ def _rates(success: np.ndarray, held: np.ndarray, diverged: np.ndarray) -> dict[
     }
 
 
-def summarise(episodes: list[tuple[str, int]], outcome: dict[str, np.ndarray], split: dict[str, str]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+def summarise(
+    episodes: list[tuple[str, int]], outcome: dict[str, np.ndarray], split: dict[str, str]
+) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
     """(overall, per object) rates of one track and policy from per-episode success / held / diverged."""
     names = np.array([name for name, _ in episodes])
     s, h, d = outcome["success"], outcome["held"], outcome["diverged"]
@@ -81,7 +183,9 @@ def summarise(episodes: list[tuple[str, int]], outcome: dict[str, np.ndarray], s
         m = names == name
         per_object[name] = _rates(s[m], h[m], d[m])
     overall = _rates(s, h, d)
-    overall["object_mean_success_rate"] = float(np.mean([v["success_rate"] for v in per_object.values()])) if per_object else float("nan")
+    overall["object_mean_success_rate"] = (
+        float(np.mean([v["success_rate"] for v in per_object.values()])) if per_object else float("nan")
+    )
     by_split = {}
     for label in ("train", "held_out", "unseen"):
         m = np.array([split.get(n, "unseen") == label for n in names], dtype=bool)
@@ -118,22 +222,26 @@ def evaluate(
     if not episodes:
         raise ValueError("evaluate: no episodes (no objects with trajectories)")
     policy.eval()
-    report: dict[str, Any] = {"no_warp_baseline": {}}
+    easy = engine_mod.easy_physics(engine, cfg.easy_mass, cfg.easy_friction)
+    report: dict[str, Any] = {"no_warp_baseline": {}, "easy_physics": {"mass": easy[0], "friction": easy[1]}}
     per_object: dict[str, dict[str, Any]] = {
-        name: {"split": split.get(name, "unseen"), "trajectories": sum(1 for n, _ in episodes if n == name), "no_warp_baseline": {}} for name in dict.fromkeys(n for n, _ in episodes)
+        name: {
+            "split": split.get(name, "unseen"),
+            "trajectories": sum(1 for n, _ in episodes if n == name),
+            "no_warp_baseline": {},
+        }
+        for name in dict.fromkeys(n for n, _ in episodes)
     }
     variants = ("policy", "no_warp") if baseline else ("policy",)
     for track in tracks:
-        mass, friction = track_physics(track, len(episodes), cfg)
+        mass, friction = track_physics(track, len(episodes), cfg, easy)
         out = {v: {k: np.zeros(len(episodes), dtype=bool) for k in ("success", "held", "diverged")} for v in variants}
         bar = tqdm(total=len(episodes), desc=f"eval {track}", unit="ep", disable=not progress)
         for start in range(0, len(episodes), cfg.chunk):
             sl = slice(start, min(start + cfg.chunk, len(episodes)))
             chunk = episodes[sl]
             observed = observe(engine, data, object_ids, chunk, mass[sl], friction[sl])
-            pose = torch.as_tensor(observed.pose, dtype=torch.get_default_dtype())
-            emb = embed(chunk).to(pose.dtype)
-            actions = {"policy": policy.mean_action(pose, emb).double().numpy()}
+            actions = {"policy": policy_actions(policy, embed, observed)}
             if baseline:
                 actions["no_warp"] = np.zeros_like(actions["policy"])
             for v in variants:
@@ -167,7 +275,18 @@ def write_per_object_csv(report: dict[str, Any], path: Path) -> None:
             for track in TRACKS:
                 for label, rates in (("warp", obj.get(track)), ("no_warp", obj["no_warp_baseline"].get(track))):
                     if rates is not None:
-                        w.writerow([name, obj["split"], track, label, rates["episodes"], f"{rates['success_rate']:.6f}", f"{rates['held_rate']:.6f}", rates["diverged"]])
+                        w.writerow(
+                            [
+                                name,
+                                obj["split"],
+                                track,
+                                label,
+                                rates["episodes"],
+                                f"{rates['success_rate']:.6f}",
+                                f"{rates['held_rate']:.6f}",
+                                rates["diverged"],
+                            ]
+                        )
     os.replace(tmp, path)
 
 
@@ -178,7 +297,11 @@ _CHART_SERIES = (
     ("hard", "warp", "hard: policy", "#d62728"),
     ("hard", "no_warp", "hard: no-warp baseline", "#ff9896"),
 )
-_SPLIT_COLOURS = {"train": ("black", "black"), "held_out": ("#d62728", "red"), "unseen": ("#7f7f7f", "grey")}  # (colour, its name)
+_SPLIT_COLOURS = {
+    "train": ("black", "black"),
+    "held_out": ("#d62728", "red"),
+    "unseen": ("#7f7f7f", "grey"),
+}  # (colour, its name)
 
 
 def success_chart(report: dict[str, Any]) -> Any:
@@ -195,7 +318,10 @@ def success_chart(report: dict[str, Any]) -> Any:
     names = list(per_object)
     series = []
     for track, variant, label, colour in _CHART_SERIES:
-        rates = [(obj.get(track) if variant == "warp" else obj.get("no_warp_baseline", {}).get(track)) for obj in per_object.values()]
+        rates = [
+            (obj.get(track) if variant == "warp" else obj.get("no_warp_baseline", {}).get(track))
+            for obj in per_object.values()
+        ]
         if any(r is not None for r in rates):
             series.append((label, colour, [float("nan") if r is None else float(r["success_rate"]) for r in rates]))
     if not series:
@@ -214,7 +340,12 @@ def success_chart(report: dict[str, Any]) -> Any:
     ax.set_ylim(len(names) - 0.5, -0.5)  # the report's object order, top to bottom
     ax.set_xlim(0.0, 1.0)
     splits = [s for s in _SPLIT_COLOURS if any(obj.get("split", "unseen") == s for obj in per_object.values())]
-    ax.set_xlabel(f"success rate (iteration {report.get('iteration', '?')}; names: " + ", ".join(f"{_SPLIT_COLOURS[s][1]} = {s}" for s in splits) + ")", fontsize=8)
+    ax.set_xlabel(
+        f"success rate (iteration {report.get('iteration', '?')}; names: "
+        + ", ".join(f"{_SPLIT_COLOURS[s][1]} = {s}" for s in splits)
+        + ")",
+        fontsize=8,
+    )
     ax.grid(axis="x", alpha=0.3)
     ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, fontsize=8, frameon=False)
     fig.tight_layout()
@@ -247,15 +378,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Deterministic evaluation (method.md §6): one rollout per object and trajectory index. "
         "Without --meshdata/--trajectories: the built-in objects.",
     )
-    p.add_argument("--checkpoint", required=True, metavar="PT", help="a checkpoint written by `dexwarp train`")
+    p.add_argument(
+        "--checkpoint",
+        required=True,
+        metavar="PT",
+        help="a checkpoint written by `dexwarp train`, an exported model, or a folder holding one",
+    )
     p.add_argument("--meshdata", metavar="DIR", help="GraspM3-layout meshdata folder (default: built-in objects)")
     p.add_argument("--trajectories", metavar="DIR", help="trajectory folder, <object>.npy (default: built-in)")
     p.add_argument("--objects", nargs="+", metavar="NAME", help="only these objects")
+    shapes.add_mesh_arguments(p, "evaluate")
+    p.add_argument("--config", metavar="TOML", help="a run config whose [evaluate] table replaces the checkpoint's")
+    p.add_argument(
+        "--task-config",
+        metavar="JSON",
+        help="TaskConfig overrides for the engine (default: the ones the checkpoint was trained with)",
+    )
     p.add_argument("--track", choices=("easy", "hard", "both"), default="both")
     p.add_argument("--json", metavar="OUT", help="also write the report JSON here")
-    p.add_argument("--out", metavar="DIR", help="folder for eval.json, per_object.csv and per_object.png (default: <checkpoint folder>/eval)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="folder for eval.json, per_object.csv and per_object.png (default: <checkpoint folder>/eval)",
+    )
     p.add_argument("--chunk", type=int, help="episodes per engine call (evaluate.chunk)")
-    p.add_argument("--max-trajectories", type=int, help="trajectory indices per object (evaluate.max_trajectories; 0 = all)")
+    p.add_argument(
+        "--max-trajectories", type=int, help="trajectory indices per object (evaluate.max_trajectories; 0 = all)"
+    )
     p.add_argument("--seed", type=int, help="hard-track draws (evaluate.seed)")
     p.add_argument("--encoder", metavar="PT", help="encoder weights, if moved since training (identity is checked)")
     p.add_argument("--hand", metavar="URDF", help="hand URDF (default: the one the checkpoint was trained with)")
@@ -265,41 +414,58 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_eval(args: argparse.Namespace) -> int:
-    ckpt = load_checkpoint(args.checkpoint, allow_model=True)
-    cfg = RunConfig.from_dict(ckpt["config"], source=f"checkpoint {args.checkpoint}")
-    overrides = {"chunk": args.chunk, "max_trajectories": args.max_trajectories, "seed": args.seed}
-    ecfg = dataclasses.replace(cfg.evaluate, **{k: v for k, v in overrides.items() if v is not None})
+    trained = load_policy(args.checkpoint, encoder=args.encoder, hand=args.hand, task_config=args.task_config)
+    ckpt, cfg, encoder, demo, policy = trained.checkpoint, trained.config, trained.encoder, trained.demo, trained.policy
+    base = load_config(args.config).evaluate if args.config else cfg.evaluate
+    overrides = {
+        "chunk": args.chunk,
+        "max_trajectories": args.max_trajectories,
+        "seed": args.seed,
+        "meshes": tuple(args.meshes) if args.meshes else None,
+        "mesh_scale": args.mesh_scale,
+        "mesh_up": args.mesh_up,
+    }
+    ecfg = dataclasses.replace(base, **{k: v for k, v in overrides.items() if v is not None})
     ecfg.validate()
-
-    encoder = load_encoder(args.encoder or paths.locate_encoder(ckpt["encoder"]["path"]))
-    if encoder.identity != ckpt["encoder"]["identity"]:
-        raise ValueError(f"encoder {encoder.source} is not the one {args.checkpoint} was trained with")
-    demo = demo_from_record(ckpt["demo"])
-    data = load_training_data(args.meshdata or "", args.trajectories or "", tuple(args.objects or ()), canonicalise=cfg.train.canonicalise)
-    policy = WarpPolicy(cfg.policy, encoder.latent_dim)
-    policy.load_state_dict(ckpt["policy"])
-    # The hand the policy was trained with (recorded in the checkpoint) unless --hand says otherwise: its
-    # label names it on this machine; hand_path (a reference, or absolute in older checkpoints) is the fallback.
-    hand = args.hand or paths.locate_hand(ckpt.get("hand", ""))
-    if hand is None and recorded_file(ckpt.get("hand_path")) is not None:
-        hand = str(recorded_file(ckpt["hand_path"]))
-    if hand is None:
-        raise FileNotFoundError(f"{args.checkpoint} was trained with {ckpt.get('hand')!r}, which is not on this machine: pass --hand")
-    engine, hand_label = engine_mod.make_engine(hand, {"profile": ckpt.get("profile") or "physical"})
+    data = load_training_data(
+        args.meshdata or "",
+        args.trajectories or "",
+        tuple(args.objects or ()),
+        canonicalise=cfg.train.canonicalise,
+        meshes=ecfg.meshes,
+        mesh_scale=ecfg.mesh_scale,
+        mesh_up=ecfg.mesh_up,
+    )
+    task_config = trained.task_config
+    engine, hand_label = trained.make_engine()
     object_ids = dict(zip(data.objects.names, data.objects.register(engine)))
     split = {n: "train" for n in ckpt["split"]["train"]} | {n: "held_out" for n in ckpt["split"]["held_out"]}
     tracks = TRACKS if args.track == "both" else (args.track,)
-    report = evaluate(policy, EmbeddingCache(encoder, data), demo, data, engine, object_ids, ecfg, tracks, split, baseline=not args.no_baseline, progress=not args.quiet)
+    report = evaluate(
+        policy,
+        EmbeddingCache(encoder, data),
+        demo,
+        data,
+        engine,
+        object_ids,
+        ecfg,
+        tracks,
+        split,
+        baseline=not args.no_baseline,
+        progress=not args.quiet,
+    )
     report.update(  # paths as paths.portable references: reports are committed and read on other machines
         checkpoint=paths.portable(args.checkpoint),
         iteration=int(ckpt["iteration"]),
-        data={"meshdata": paths.portable(data.meshdata), "trajectories": paths.portable(data.trajectories)},
+        data={"meshdata": paths.portable(data.meshdata), "trajectories": paths.portable(data.trajectories)}
+        | ({"meshes": [paths.portable(m) for m in data.meshes]} if data.meshes else {}),
         encoder=ckpt["encoder"]["identity"],
         demo=ckpt["demo"]["identity"],
         hand=paths.portable_label(hand_label),
+        task_config=task_config,
         evaluate=dataclasses.asdict(ecfg),
     )
-    out_dir = Path(args.out) if args.out else Path(args.checkpoint).resolve().parent / "eval"
+    out_dir = Path(args.out) if args.out else trained.path.resolve().parent / "eval"
     _write_json(report, out_dir / "eval.json")
     write_per_object_csv(report, out_dir / "per_object.csv")
     write_success_chart(report, out_dir / "per_object.png")

@@ -27,29 +27,30 @@ and a trajectory uniformly from that object's pool (the first `train.trajectory_
 from its own generator (seed s gives sub-environment i the seed s + i, as Gymnasium's vector envs do);
 "schedule": exactly `dexwarp train`'s episode list (`episodes.episode_schedule`, iteration 0 at reset, one
 iteration per step; num_envs = objects × train.envs_per_object). Physics: the training physics
-(`train.mass`, `train.friction`), or `physics="hard"`: the hard evaluation track's per-episode draws.
+(`train.mass`, `train.friction`; unset: the engine's `object.default_mass` / `default_friction`), or `physics="hard"`: the hard evaluation track's per-episode draws.
 
 This module imports gymnasium (`pip install "dexwarp[gym]"`); `import dexwarp_rs` does not import it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 try:
     import gymnasium as gym
     from gymnasium import spaces
-    from gymnasium.vector import AutoresetMode, VectorEnv
     from gymnasium.utils import seeding
+    from gymnasium.vector import AutoresetMode, VectorEnv
     from gymnasium.vector.utils import batch_space
 except ImportError as exc:  # an optional dependency: say how to get it
     raise ImportError(f"dexwarp_rs.learn.gym_env needs gymnasium: pip install 'dexwarp[gym]' ({exc})") from None
 
 from ..core.config import ACTION_DIM, POSE_OBS_DIM, RunConfig, load_config
-from ..core.engine import EngineFactory
+from ..core.engine import EngineFactory, easy_physics
 from ..data.episodes import Observed, episode_reward, episode_schedule, observe, replay
 from .checkpoint import load_checkpoint
 from .encoder import EmbeddingCache
@@ -107,15 +108,24 @@ class WarpTask:
         self.setup = setup
         self.embed = EmbeddingCache(setup.encoder, setup.data)
         data = setup.data
-        self.names: tuple[str, ...] = {"train": data.train, "held_out": data.held_out, "all": tuple(data.objects.names)}[split]
+        self.names: tuple[str, ...] = {
+            "train": data.train,
+            "held_out": data.held_out,
+            "all": tuple(data.objects.names),
+        }[split]
         if not self.names:
-            raise ValueError(f"split: the run has no {split!r} objects (train {list(data.train)}, held out {list(data.held_out)})")
+            raise ValueError(
+                f"split: the run has no {split!r} objects (train {list(data.train)}, held out {list(data.held_out)})"
+            )
         self.split = split
         self.physics = physics
         pool = self.cfg.train.trajectory_pool
-        self.pool = {n: data.trajectory_count(n) if pool == 0 else min(pool, data.trajectory_count(n)) for n in self.names}
+        self.pool = {
+            n: data.trajectory_count(n) if pool == 0 else min(pool, data.trajectory_count(n)) for n in self.names
+        }
         self.obs_dim = POSE_OBS_DIM + setup.encoder.latent_dim
         self.num_threads = self.cfg.train.num_threads or None
+        self.train_physics = easy_physics(setup.engine, self.cfg.train.mass, self.cfg.train.friction)
 
     # -- spaces ------------------------------------------------------------------------------------
     def observation_space(self) -> spaces.Box:
@@ -142,7 +152,9 @@ class WarpTask:
         tc = self.cfg.train
         expected = len(self.names) * tc.envs_per_object
         if num_envs != expected:
-            raise ValueError(f"num_envs: sampling='schedule' replays dexwarp train's {len(self.names)} objects × {tc.envs_per_object} envs = {expected} episodes, got {num_envs}")
+            raise ValueError(
+                f"num_envs: sampling='schedule' replays dexwarp train's {len(self.names)} objects × {tc.envs_per_object} envs = {expected} episodes, got {num_envs}"
+            )
         counts = {n: self.setup.data.trajectory_count(n) for n in self.names}
         return episode_schedule(self.names, counts, iteration, tc.envs_per_object, tc.rotate_every, tc.trajectory_pool)
 
@@ -151,12 +163,16 @@ class WarpTask:
         try:
             out = [(str(name), int(t)) for name, t in episodes]
         except (TypeError, ValueError):
-            raise ValueError("options['episodes']: expected a sequence of (object name, trajectory index) pairs") from None
+            raise ValueError(
+                "options['episodes']: expected a sequence of (object name, trajectory index) pairs"
+            ) from None
         if len(out) != num_envs:
             raise ValueError(f"options['episodes']: expected {num_envs} episodes, got {len(out)}")
         for name, t in out:
             if name not in self.pool:
-                raise ValueError(f"options['episodes']: object {name!r} is not in the {self.split!r} split {list(self.names)}")
+                raise ValueError(
+                    f"options['episodes']: object {name!r} is not in the {self.split!r} split {list(self.names)}"
+                )
             count = self.setup.data.trajectory_count(name)
             if not 0 <= t < count:
                 raise ValueError(f"options['episodes']: trajectory {t} of {name!r} is not in [0, {count})")
@@ -164,17 +180,27 @@ class WarpTask:
 
     def physics_of(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
         """(mass, friction) of one episode per generator: the training physics, or hard-track draws."""
-        tc, ec = self.cfg.train, self.cfg.evaluate
+        ec = self.cfg.evaluate
         if self.physics == "train":
-            return np.full(len(rngs), tc.mass), np.full(len(rngs), tc.friction)
+            return np.full(len(rngs), self.train_physics[0]), np.full(len(rngs), self.train_physics[1])
         mass = np.array([rng.uniform(*ec.hard_mass_range) for rng in rngs])
         friction = np.array([rng.uniform(*ec.hard_friction_range) for rng in rngs])
         return mass, friction
 
     # -- the two halves of an episode ---------------------------------------------------------------
-    def observe(self, episodes: list[tuple[str, int]], mass: np.ndarray, friction: np.ndarray) -> tuple[Observed, np.ndarray]:
+    def observe(
+        self, episodes: list[tuple[str, int]], mass: np.ndarray, friction: np.ndarray
+    ) -> tuple[Observed, np.ndarray]:
         """(the observed episodes, their observations (N, 14 + D) float64)."""
-        observed = observe(self.setup.engine, self.setup.data, self.setup.object_ids, episodes, mass, friction, num_threads=self.num_threads)
+        observed = observe(
+            self.setup.engine,
+            self.setup.data,
+            self.setup.object_ids,
+            episodes,
+            mass,
+            friction,
+            num_threads=self.num_threads,
+        )
         pose = observed.pose.copy()
         for q in (slice(3, 7), slice(10, 14)):  # a unit quaternion may exceed 1 by rounding: keep it in the space
             pose[:, q] = np.clip(pose[:, q], -1.0, 1.0)
@@ -188,9 +214,13 @@ class WarpTask:
         if actions.shape != (n, ACTION_DIM):
             raise ValueError(f"actions: expected shape ({n}, {ACTION_DIM}), got {actions.shape}")
         if not np.all(np.isfinite(actions)):
-            raise ValueError(f"actions: non-finite values in episodes {np.flatnonzero(~np.all(np.isfinite(actions), axis=1)).tolist()}")
+            raise ValueError(
+                f"actions: non-finite values in episodes {np.flatnonzero(~np.all(np.isfinite(actions), axis=1)).tolist()}"
+            )
         if np.any(np.abs(actions) > 1.0):
-            raise ValueError(f"actions: outside [-1, 1] in episodes {np.flatnonzero(np.any(np.abs(actions) > 1.0, axis=1)).tolist()} (the action is tanh of the policy's sample)")
+            raise ValueError(
+                f"actions: outside [-1, 1] in episodes {np.flatnonzero(np.any(np.abs(actions) > 1.0, axis=1)).tolist()} (the action is tanh of the policy's sample)"
+            )
         result = replay(self.setup.engine, self.setup.demo, observed, actions, num_threads=self.num_threads)
         reward = episode_reward(result, self.cfg.train.reward)
         diverged = np.asarray(result["status"]) != 0
@@ -206,7 +236,10 @@ class WarpTask:
 
 
 def _episode_info(episodes: list[tuple[str, int]]) -> dict[str, np.ndarray]:
-    return {"object": np.array([n for n, _ in episodes], dtype=object), "trajectory": np.array([t for _, t in episodes], dtype=np.int64)}
+    return {
+        "object": np.array([n for n, _ in episodes], dtype=object),
+        "trajectory": np.array([t for _, t in episodes], dtype=np.int64),
+    }
 
 
 def _sub_seeds(seed: int | Sequence[int] | None, n: int) -> list[int | None]:
@@ -229,12 +262,26 @@ class WarpVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int | None = None, config: RunConfig | str | Path | None = None, *, checkpoint: str | Path | None = None, split: str = "train", physics: str = "train", sampling: str = "uniform", engine_factory: EngineFactory | None = None):
+    def __init__(
+        self,
+        num_envs: int | None = None,
+        config: RunConfig | str | Path | None = None,
+        *,
+        checkpoint: str | Path | None = None,
+        split: str = "train",
+        physics: str = "train",
+        sampling: str = "uniform",
+        engine_factory: EngineFactory | None = None,
+    ):
         if sampling not in SAMPLINGS:
             raise ValueError(f"sampling: {sampling!r} is not one of {list(SAMPLINGS)}")
         if sampling == "schedule" and (split != "train" or physics != "train"):
-            raise ValueError("sampling='schedule' replays dexwarp train's episodes: it needs split='train' and physics='train'")
-        if num_envs is not None and (isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1):
+            raise ValueError(
+                "sampling='schedule' replays dexwarp train's episodes: it needs split='train' and physics='train'"
+            )
+        if num_envs is not None and (
+            isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1
+        ):
             raise ValueError(f"num_envs: expected a positive integer or None, got {num_envs!r}")
         self.task = WarpTask(config, checkpoint=checkpoint, split=split, physics=physics, engine_factory=engine_factory)
         if num_envs is None:
@@ -265,7 +312,9 @@ class WarpVectorEnv(VectorEnv):
         info = dict(_episode_info(episodes), mass=mass, friction=friction)
         return self._obs.copy(), _with_masks(info, self.num_envs)
 
-    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """New episodes for every sub-environment. `seed`: an int (sub-environment i gets seed + i), one
         seed per sub-environment (None entries: fresh entropy), or None (the generators go on; fresh entropy
         on the first reset). Each sub-environment's generator is the one `WarpEnv.reset(seed=...)` makes.
@@ -302,7 +351,12 @@ class WarpVectorEnv(VectorEnv):
         obs, info = self._new_episodes()
         # the outcome of the episodes that just ended (every one) also at the top level, where it is easiest to read
         info.update(_with_masks({k: v.copy() for k, v in outcome.items()}, self.num_envs))
-        info.update(final_obs=final_obs, _final_obs=np.ones(self.num_envs, dtype=bool), final_info=final_info, _final_info=np.ones(self.num_envs, dtype=bool))
+        info.update(
+            final_obs=final_obs,
+            _final_obs=np.ones(self.num_envs, dtype=bool),
+            final_info=final_info,
+            _final_info=np.ones(self.num_envs, dtype=bool),
+        )
         terminated = np.ones(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)
         return obs, reward.astype(np.float64), terminated, truncated, info
@@ -324,14 +378,24 @@ class WarpEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, config: RunConfig | str | Path | None = None, *, checkpoint: str | Path | None = None, split: str = "train", physics: str = "train", engine_factory: EngineFactory | None = None):
+    def __init__(
+        self,
+        config: RunConfig | str | Path | None = None,
+        *,
+        checkpoint: str | Path | None = None,
+        split: str = "train",
+        physics: str = "train",
+        engine_factory: EngineFactory | None = None,
+    ):
         self.task = WarpTask(config, checkpoint=checkpoint, split=split, physics=physics, engine_factory=engine_factory)
         self.observation_space = self.task.observation_space()
         self.action_space = self.task.action_space()
         self._observed: Observed | None = None
         self._obs: np.ndarray | None = None
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """A new episode. `options`: {"episode": (object, trajectory)} to choose it."""
         super().reset(seed=seed)
         options = dict(options or {})
@@ -345,7 +409,12 @@ class WarpEnv(gym.Env):
         mass, friction = self.task.physics_of([self.np_random])
         self._observed, obs = self.task.observe([episode], mass, friction)
         self._obs = obs[0]
-        return self._obs.copy(), {"object": episode[0], "trajectory": episode[1], "mass": float(mass[0]), "friction": float(friction[0])}
+        return self._obs.copy(), {
+            "object": episode[0],
+            "trajectory": episode[1],
+            "mass": float(mass[0]),
+            "friction": float(friction[0]),
+        }
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._observed is None or self._obs is None:
@@ -354,7 +423,7 @@ class WarpEnv(gym.Env):
         if action.shape != (ACTION_DIM,):
             raise ValueError(f"action: expected shape ({ACTION_DIM},), got {action.shape}")
         reward, outcome = self.task.step(self._observed, action[None])
-        (name, t), = self._observed.episodes
+        ((name, t),) = self._observed.episodes
         info = {"object": name, "trajectory": t} | {k: v[0].item() for k, v in outcome.items()}
         obs = self._obs.copy()
         self._observed = self._obs = None  # one step per episode
@@ -365,7 +434,12 @@ def register() -> None:
     """Register `ENV_ID` with Gymnasium (done on import): `gymnasium.make("dexwarp/Warp-v0", config=...)`,
     `gymnasium.make_vec("dexwarp/Warp-v0", num_envs=N, vectorization_mode="vector_entry_point", ...)`."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point=f"{__name__}:WarpEnv", vector_entry_point=f"{__name__}:WarpVectorEnv", nondeterministic=False)
+        gym.register(
+            id=ENV_ID,
+            entry_point=f"{__name__}:WarpEnv",
+            vector_entry_point=f"{__name__}:WarpVectorEnv",
+            nondeterministic=False,
+        )
 
 
 register()

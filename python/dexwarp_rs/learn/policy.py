@@ -38,7 +38,9 @@ def orthogonal_linear(n_in: int, n_out: int, gain: float) -> nn.Linear:
     return layer
 
 
-def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int, activation: str, hidden_gain: float, head_gain: float) -> nn.Sequential:
+def _mlp(
+    n_in: int, hidden: tuple[int, ...], n_out: int, activation: str, hidden_gain: float, head_gain: float
+) -> nn.Sequential:
     layers: list[nn.Module] = []
     width = n_in
     for h in hidden:
@@ -48,7 +50,9 @@ def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int, activation: str, hidden
     return nn.Sequential(*layers)
 
 
-def tanh_gaussian_log_prob(pre_tanh: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor, eps: float) -> torch.Tensor:
+def tanh_gaussian_log_prob(
+    pre_tanh: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor, eps: float
+) -> torch.Tensor:
     """log π(a) of a = tanh(ã), ã ~ N(mean, diag exp(log_std)²), summed over the last axis."""
     var = torch.exp(2.0 * log_std)
     gauss = -((pre_tanh - mean) ** 2) / (2.0 * var) - log_std - 0.5 * math.log(2.0 * math.pi)
@@ -69,7 +73,9 @@ class ActionSample:
 
 
 class WarpPolicy(nn.Module):
-    def __init__(self, cfg: PolicyConfig, embedding_dim: int, pose_dim: int = POSE_OBS_DIM, action_dim: int = ACTION_DIM):
+    def __init__(
+        self, cfg: PolicyConfig, embedding_dim: int, pose_dim: int = POSE_OBS_DIM, action_dim: int = ACTION_DIM
+    ):
         super().__init__()
         cfg.validate()
         self.cfg = cfg
@@ -78,7 +84,9 @@ class WarpPolicy(nn.Module):
         self.action_dim = action_dim
         n_in = pose_dim + cfg.projection_dim
         self.actor_projection = orthogonal_linear(embedding_dim, cfg.projection_dim, cfg.projection_gain)
-        self.critic_projection = None if cfg.shared_projection else orthogonal_linear(embedding_dim, cfg.projection_dim, cfg.projection_gain)
+        self.critic_projection = (
+            None if cfg.shared_projection else orthogonal_linear(embedding_dim, cfg.projection_dim, cfg.projection_gain)
+        )
         self.actor = _mlp(n_in, cfg.hidden_sizes, action_dim, cfg.activation, cfg.hidden_gain, cfg.actor_head_gain)
         self.critic = _mlp(n_in, cfg.hidden_sizes, 1, cfg.activation, cfg.hidden_gain, cfg.critic_head_gain)
         self.log_std = nn.Parameter(torch.full((action_dim,), math.log(cfg.init_sigma)))
@@ -88,7 +96,9 @@ class WarpPolicy(nn.Module):
         if pose.ndim != 2 or pose.shape[1] != self.pose_dim:
             raise ValueError(f"pose: expected shape (N, {self.pose_dim}), got {tuple(pose.shape)}")
         if embedding.ndim != 2 or embedding.shape[1] != self.embedding_dim or embedding.shape[0] != pose.shape[0]:
-            raise ValueError(f"embedding: expected shape ({pose.shape[0]}, {self.embedding_dim}), got {tuple(embedding.shape)}")
+            raise ValueError(
+                f"embedding: expected shape ({pose.shape[0]}, {self.embedding_dim}), got {tuple(embedding.shape)}"
+            )
 
     def actor_mean(self, pose: torch.Tensor, embedding: torch.Tensor) -> torch.Tensor:
         self._check(pose, embedding)
@@ -101,7 +111,9 @@ class WarpPolicy(nn.Module):
 
     # -- acting ----------------------------------------------------------------------------------
     @torch.no_grad()
-    def act(self, pose: torch.Tensor, embedding: torch.Tensor, generator: torch.Generator | None = None) -> ActionSample:
+    def act(
+        self, pose: torch.Tensor, embedding: torch.Tensor, generator: torch.Generator | None = None
+    ) -> ActionSample:
         mean = self.actor_mean(pose, embedding)
         log_std = self.log_std.expand_as(mean)
         # Drawn on the CPU generator and moved: the same noise whichever device the networks are on.
@@ -121,8 +133,15 @@ class WarpPolicy(nn.Module):
         """The deterministic evaluation action tanh(μ(o)) (§4)."""
         return torch.tanh(self.actor_mean(pose, embedding))
 
-    def evaluate(self, pose: torch.Tensor, embedding: torch.Tensor, pre_tanh: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def evaluate(
+        self, pose: torch.Tensor, embedding: torch.Tensor, pre_tanh: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """(log π(tanh ã | o), V(o), μ(o), log σ) under the current parameters, with gradients."""
         mean = self.actor_mean(pose, embedding)
         log_std = self.log_std.expand_as(mean)
-        return tanh_gaussian_log_prob(pre_tanh, mean, log_std, self.cfg.tanh_eps), self.value(pose, embedding), mean, log_std
+        return (
+            tanh_gaussian_log_prob(pre_tanh, mean, log_std, self.cfg.tanh_eps),
+            self.value(pose, embedding),
+            mean,
+            log_std,
+        )

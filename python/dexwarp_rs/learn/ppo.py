@@ -69,7 +69,9 @@ class RolloutBatch:
     reward: torch.Tensor  # (N,) r ∈ {0, 1}
 
     @classmethod
-    def from_sample(cls, pose: torch.Tensor, embedding: torch.Tensor, sample: ActionSample, reward: torch.Tensor) -> "RolloutBatch":
+    def from_sample(
+        cls, pose: torch.Tensor, embedding: torch.Tensor, sample: ActionSample, reward: torch.Tensor
+    ) -> RolloutBatch:
         return cls(pose, embedding, sample.pre_tanh, sample.log_prob, sample.value, sample.mean, sample.log_std, reward)
 
     def __len__(self) -> int:
@@ -84,7 +86,7 @@ class RolloutBatch:
         if not torch.isfinite(self.reward).all():
             raise ValueError("batch.reward: contains non-finite values")
 
-    def select(self, idx: torch.Tensor) -> "RolloutBatch":
+    def select(self, idx: torch.Tensor) -> RolloutBatch:
         return RolloutBatch(*(getattr(self, f.name)[idx] for f in fields(self)))
 
 
@@ -115,7 +117,9 @@ def standardise_advantages(adv: torch.Tensor, eps: float) -> tuple[torch.Tensor,
     return ((adv.double() - mean) / (std + eps)).to(adv.dtype), mean, std
 
 
-def gaussian_kl(mean_old: torch.Tensor, log_std_old: torch.Tensor, mean_new: torch.Tensor, log_std_new: torch.Tensor) -> torch.Tensor:
+def gaussian_kl(
+    mean_old: torch.Tensor, log_std_old: torch.Tensor, mean_new: torch.Tensor, log_std_new: torch.Tensor
+) -> torch.Tensor:
     """KL(N(μ_old, σ_old²) ‖ N(μ_new, σ_new²)) of diagonal Gaussians, summed over the last axis."""
     var_old = torch.exp(2.0 * log_std_old)
     var_new = torch.exp(2.0 * log_std_new)
@@ -177,7 +181,9 @@ class PPO:
             group["lr"] = lr
 
     # -- one minibatch ---------------------------------------------------------------------------
-    def minibatch_loss(self, mb: RolloutBatch, adv: torch.Tensor, global_size: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def minibatch_loss(
+        self, mb: RolloutBatch, adv: torch.Tensor, global_size: int
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """This rank's share of the loss of a minibatch of `global_size` episodes, and its statistic sums.
 
         `mb` holds this rank's members of the minibatch, `adv` their standardised advantages Â.

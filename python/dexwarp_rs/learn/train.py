@@ -14,8 +14,15 @@ One iteration, for the episodes of this rank (every training object × `envs_per
 Episodes: env e of object j in iteration i replays trajectory pool_j[(w·E + e) mod |pool_j|], w = i //
 rotate_every (trajectory rotation, §5): the reset pose, scale and rotation of that trajectory.
 
+Objects: the built-in ones (or `train.meshdata` / `train.trajectories`) and mesh files (`train.meshes`,
+`--mesh`: episodes generated as for the built-in shapes, `shapes.mesh_objects`). Physics: the engine's, with the
+TaskConfig overrides of `train.task_config` (`--task-config`); mass and friction are its `object.default_mass` /
+`default_friction` unless `train.mass` / `train.friction` are set.
+
 Outputs in `out_dir`: metrics.csv, tb/ (TensorBoard), success.png, config.toml, checkpoint.pt (latest,
-written atomically; its contents: `checkpoint`). `--resume checkpoint.pt` continues exactly where it stopped.
+written atomically; its contents: `checkpoint`). `--resume checkpoint.pt` continues exactly where it stopped,
+also after a SIGKILL at any point: the checkpoint holds every RNG and optimiser state, and metrics.csv is cut
+back to the checkpoint's iterations (tests/test_resume_after_kill.py).
 
 The two halves of an episode, `episodes.observe` (reset + warm-up → what the policy sees) and
 `episodes.replay` (warp the demo by an action → open-loop rollout), and the run set-up `setup_run` here are
@@ -30,6 +37,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import hashlib
 import logging
 import math
 import os
@@ -49,6 +57,7 @@ from ..core import paths
 from ..core.config import ConfigError, RunConfig, load_config
 from ..core.engine import EngineFactory
 from ..data import demo as demo_mod
+from ..data import shapes
 from ..data.demo import Demo
 from ..data.episodes import TrainingData, episode_reward, episode_schedule, load_training_data, observe, replay
 from .checkpoint import (
@@ -73,6 +82,8 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+# torch's own thread count at import, for train.torch_threads = 0.
+TORCH_DEFAULT_THREADS = torch.get_num_threads()
 
 
 def _numpy_state_to_plain(state: dict) -> dict:
@@ -127,6 +138,22 @@ class RunSetup:
     hand_path: Path
     hand_label: str
     profile: str
+    task_config: dict  # the TaskConfig overrides of the engine beyond the profile (train.task_config)
+
+
+def mesh_records(files: tuple[str, ...]) -> list[dict[str, str]]:
+    """What a checkpoint keeps of a run's mesh files: each as a `paths.portable` reference and its content hash."""
+    return [{"path": paths.portable(f), "sha256": hashlib.sha256(Path(f).read_bytes()).hexdigest()} for f in files]
+
+
+def _run_meshes(cfg: RunConfig, resume: dict | None) -> tuple[str, ...]:
+    """The run's mesh files: train.meshes, or when resuming the checkpoint's records where they are on this
+    machine (the config keeps the paths as typed, relative to where the run started)."""
+    records = (resume or {}).get("data", {}).get("meshes")
+    if not records:
+        return tuple(cfg.train.meshes)
+    here = [paths.resolve_ref(r["path"]) for r in records]
+    return tuple(str(h) if h is not None and h.is_file() else m for h, m in zip(here, cfg.train.meshes))
 
 
 def setup_run(cfg: RunConfig, resume: dict | None = None, engine_factory: EngineFactory | None = None) -> RunSetup:
@@ -137,9 +164,27 @@ def setup_run(cfg: RunConfig, resume: dict | None = None, engine_factory: Engine
     in this engine), else paths.resolve_hand's default. Profile: train.profile or the demo's.
     """
     tc = cfg.train
-    data = load_training_data(tc.meshdata, tc.trajectories, tc.objects, tc.held_out, tc.held_out_count, tc.canonicalise, tc.split_seed)
+    data = load_training_data(
+        tc.meshdata,
+        tc.trajectories,
+        tc.objects,
+        tc.held_out,
+        tc.held_out_count,
+        tc.canonicalise,
+        tc.split_seed,
+        _run_meshes(cfg, resume),
+        tc.mesh_scale,
+        tc.mesh_up,
+    )
     if resume is not None and list(resume["split"]["train"]) != list(data.train):
-        raise ValueError(f"resume: the checkpoint trained on {resume['split']['train']}, the data now gives {list(data.train)}")
+        raise ValueError(
+            f"resume: the checkpoint trained on {resume['split']['train']}, the data now gives {list(data.train)}"
+        )
+    if resume is not None and resume.get("data", {}).get("meshes"):
+        recorded = [r["sha256"] for r in resume["data"]["meshes"]]
+        changed = [f for f, r, now in zip(data.meshes, recorded, mesh_records(data.meshes)) if r != now["sha256"]]
+        if changed:
+            raise ValueError(f"resume: mesh file(s) {changed} changed since the checkpoint was written")
 
     if resume is not None:
         demo = demo_from_record(resume["demo"])
@@ -150,6 +195,7 @@ def setup_run(cfg: RunConfig, resume: dict | None = None, engine_factory: Engine
         demo_path = str(tc.demo or demo_mod.builtin_demo_path())
         demo = demo_mod.load(demo_path)
 
+    enc_path: str | Path
     if tc.encoder:
         enc_path = tc.encoder
     elif resume is not None:
@@ -158,19 +204,31 @@ def setup_run(cfg: RunConfig, resume: dict | None = None, engine_factory: Engine
         enc_path = paths.builtin_encoder()
     encoder = load_encoder(enc_path)
     if resume is not None and encoder.identity != resume["encoder"]["identity"]:
-        raise ValueError(f"encoder {enc_path} is not the one the checkpoint was trained with (identity {encoder.identity[:12]} vs {resume['encoder']['identity'][:12]})")
+        raise ValueError(
+            f"encoder {enc_path} is not the one the checkpoint was trained with (identity {encoder.identity[:12]} vs {resume['encoder']['identity'][:12]})"
+        )
 
     if engine_factory is None:
         engine_factory = engine_mod.make_engine
     demo_hand = paths.locate_hand(getattr(demo, "hand", ""))  # verified with it (method.md §1)
     hand_path, _ = paths.resolve_hand(tc.hand or demo_hand)
     profile = tc.profile or getattr(demo, "profile", "") or "physical"
-    engine, hand_label = engine_factory(str(hand_path), {"profile": profile})
+    # TaskConfig overrides: the checkpoint's when resuming (the physics a run started with), else the file's.
+    overrides = (
+        dict(resume["task_config"])
+        if resume is not None and "task_config" in resume
+        else engine_mod.read_task_config(tc.task_config)
+    )
+    if "profile" in overrides:
+        raise ConfigError(
+            f"{tc.task_config or 'the task config'}: sets 'profile'; choose it with train.profile (--config) instead"
+        )
+    engine, hand_label = engine_factory(str(hand_path), {"profile": profile, **overrides})
     engine.set_warmup_cache(tc.warmup_cache)
     if getattr(demo, "hand", "") and (demo_hand is None or Path(demo_hand).resolve() != Path(hand_path).resolve()):
         log.warning("the demo was verified with %s but training simulates %s", demo.hand, hand_label)
     object_ids = dict(zip(data.objects.names, data.objects.register(engine)))
-    return RunSetup(data, demo, demo_path, encoder, engine, object_ids, hand_path, hand_label, profile)
+    return RunSetup(data, demo, demo_path, encoder, engine, object_ids, hand_path, hand_label, profile, overrides)
 
 
 class Trainer:
@@ -196,15 +254,21 @@ class Trainer:
         self.data, self.demo, self.demo_path, self.encoder = setup.data, setup.demo, setup.demo_path, setup.encoder
         self.engine, self.object_ids = setup.engine, setup.object_ids
         self.hand_path, self.hand_label, self.profile = setup.hand_path, setup.hand_label, setup.profile
+        self.task_config = setup.task_config
+        # Training physics: train.mass / train.friction, unset = the engine's easy-track defaults.
+        self.mass, self.friction = engine_mod.easy_physics(self.engine, tc.mass, tc.friction)
         self.embed = EmbeddingCache(self.encoder, self.data)
 
+        torch.set_num_threads(tc.torch_threads or TORCH_DEFAULT_THREADS)
         torch.manual_seed(tc.seed)
         np.random.seed(tc.seed)
         random.seed(tc.seed)
         self.policy = WarpPolicy(cfg.policy, self.encoder.latent_dim).to(self.device)
         self.ppo = PPO(self.policy, cfg.ppo, seed=tc.seed)
         # Action noise: independent per rank (each rank samples its own episodes).
-        self.action_generator = torch.Generator().manual_seed(int(np.random.SeedSequence([tc.seed, self.rank]).generate_state(1)[0]))
+        self.action_generator = torch.Generator().manual_seed(
+            int(np.random.SeedSequence([tc.seed, self.rank]).generate_state(1)[0])
+        )
         self.iteration = 0
         if resume is not None:
             self._restore(resume)
@@ -212,7 +276,11 @@ class Trainer:
             self.ppo.set_lr(lr_override)
         per_rank = len(self._episodes(self.iteration))
         if 0 < tc.warmup_cache < per_rank:
-            log.warning("train.warmup_cache = %d < %d episodes per iteration: part of the warm-ups are simulated twice", tc.warmup_cache, per_rank)
+            log.warning(
+                "train.warmup_cache = %d < %d episodes per iteration: part of the warm-ups are simulated twice",
+                tc.warmup_cache,
+                per_rank,
+            )
 
     def _restore(self, ckpt: dict) -> None:
         self.policy.load_state_dict(ckpt["policy"])
@@ -220,7 +288,11 @@ class Trainer:
         self.iteration = int(ckpt["iteration"])
         states = ckpt["rng"]
         if len(states) != self.world_size:
-            log.warning("resume: the checkpoint was written by %d ranks, this run has %d; action noise is re-seeded (not an exact continuation)", len(states), self.world_size)
+            log.warning(
+                "resume: the checkpoint was written by %d ranks, this run has %d; action noise is re-seeded (not an exact continuation)",
+                len(states),
+                self.world_size,
+            )
         else:
             _set_rng_state(states[self.rank], self.action_generator)
 
@@ -228,7 +300,9 @@ class Trainer:
     def _episodes(self, iteration: int) -> list[tuple[str, int]]:
         tc = self.cfg.train
         counts = {n: self.data.trajectory_count(n) for n in self.data.train}
-        all_eps = episode_schedule(self.data.train, counts, iteration, tc.envs_per_object, tc.rotate_every, tc.trajectory_pool)
+        all_eps = episode_schedule(
+            self.data.train, counts, iteration, tc.envs_per_object, tc.rotate_every, tc.trajectory_pool
+        )
         if len(all_eps) < self.world_size:
             raise ValueError(f"{len(all_eps)} episodes per iteration cannot be shared by {self.world_size} ranks")
         shards = np.array_split(np.arange(len(all_eps)), self.world_size)
@@ -239,20 +313,43 @@ class Trainer:
         tc = self.cfg.train
         episodes = self._episodes(self.iteration)
         t0 = time.perf_counter()
-        observed = observe(self.engine, self.data, self.object_ids, episodes, tc.mass, tc.friction, num_threads=tc.num_threads or None)
+        observed = observe(
+            self.engine,
+            self.data,
+            self.object_ids,
+            episodes,
+            self.mass,
+            self.friction,
+            num_threads=tc.num_threads or None,
+        )
         t1 = time.perf_counter()
         pose = torch.as_tensor(observed.pose, dtype=torch.get_default_dtype()).to(self.device)
         emb = self.embed(episodes).to(self.device, pose.dtype)
         sample = self.policy.act(pose, emb, generator=self.action_generator)
         t2 = time.perf_counter()
-        result = replay(self.engine, self.demo, observed, sample.action.double().cpu().numpy(), num_threads=tc.num_threads or None, early_stop=tc.early_stop)
+        result = replay(
+            self.engine,
+            self.demo,
+            observed,
+            sample.action.double().cpu().numpy(),
+            num_threads=tc.num_threads or None,
+            early_stop=tc.early_stop,
+        )
         reward = episode_reward(result, tc.reward)
         t3 = time.perf_counter()
-        metrics = self.ppo.update(RolloutBatch.from_sample(pose, emb, sample, torch.as_tensor(reward, dtype=pose.dtype).to(self.device)))
+        metrics = self.ppo.update(
+            RolloutBatch.from_sample(pose, emb, sample, torch.as_tensor(reward, dtype=pose.dtype).to(self.device))
+        )
         t4 = time.perf_counter()
 
         counts = torch.tensor(
-            [len(episodes), float(np.sum(result["success"])), float(np.sum(result["held"])), float(reward.sum()), float(np.sum(np.asarray(result["status"]) != 0))],
+            [
+                len(episodes),
+                float(np.sum(result["success"])),
+                float(np.sum(result["held"])),
+                float(reward.sum()),
+                float(np.sum(np.asarray(result["status"]) != 0)),
+            ],
             dtype=torch.float64,
             device=self.device,
         )
@@ -294,9 +391,18 @@ class Trainer:
             "config": self.cfg.to_dict(),
             "demo": demo_record(self.demo, self.demo_path),
             # Files as paths.portable references (checkpoints and models are shipped; readers resolve_ref them).
-            "encoder": {"path": paths.portable(self.encoder.source), "identity": self.encoder.identity, "latent_dim": self.encoder.latent_dim},
+            "encoder": {
+                "path": paths.portable(self.encoder.source),
+                "identity": self.encoder.identity,
+                "latent_dim": self.encoder.latent_dim,
+            },
             "split": {"train": list(self.data.train), "held_out": list(self.data.held_out)},
-            "data": {"meshdata": paths.portable(self.data.meshdata), "trajectories": paths.portable(self.data.trajectories)},
+            "data": {
+                "meshdata": paths.portable(self.data.meshdata),
+                "trajectories": paths.portable(self.data.trajectories),
+            }
+            | ({"meshes": mesh_records(self.data.meshes)} if self.data.meshes else {}),
+            "task_config": self.task_config,
             "hand": paths.portable_label(self.hand_label),
             "hand_path": paths.portable(self.hand_path),
             "profile": self.profile,
@@ -319,7 +425,10 @@ class Trainer:
         logger = _MetricsLog(self.out_dir, self.iteration, enabled=self.rank == 0)
         if self.rank == 0:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            (self.out_dir / "config.toml").write_text(self.cfg.to_toml())
+            # Temporaries of a run killed while writing (atomic writes never leave a half file in place).
+            for stale in (*self.out_dir.glob(f".{CHECKPOINT_FILE}.tmp*"), *self.out_dir.glob(".*.tmp")):
+                stale.unlink(missing_ok=True)
+            _atomic_write_text(self.out_dir / "config.toml", self.cfg.to_toml())
         history: list[dict[str, float]] = []
         bar = tqdm(total=tc.iterations, initial=self.iteration, desc="train", unit="it", disable=not self.progress)
         try:
@@ -328,7 +437,12 @@ class Trainer:
                 history.append(m)
                 logger.write(m)
                 bar.update(1)
-                bar.set_postfix(success=f"{m['success_rate']:.3f}", kl=f"{m['kl']:.4f}", lr=f"{m['lr']:.1e}", eps_s=f"{m['episodes_per_second']:.1f}")
+                bar.set_postfix(
+                    success=f"{m['success_rate']:.3f}",
+                    kl=f"{m['kl']:.4f}",
+                    lr=f"{m['lr']:.1e}",
+                    eps_s=f"{m['episodes_per_second']:.1f}",
+                )
                 if self.iteration % tc.checkpoint_every == 0 or self.iteration == tc.iterations:
                     self.save_checkpoint()
                     logger.plot()
@@ -338,8 +452,36 @@ class Trainer:
         return history
 
 
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _resumed_rows(csv_path: Path, start_iteration: int) -> list[dict[str, str]]:
+    """The rows of iterations 1..start_iteration of a run's metrics.csv: the ones its checkpoint covers. Rows
+    beyond it (written before a kill, after the last checkpoint) and a row cut short by the kill are dropped."""
+    rows: dict[int, dict[str, str]] = {}
+    if csv_path.is_file():
+        with csv_path.open(newline="") as fh:
+            for r in csv.DictReader(fh):
+                if any(r.get(k) in (None, "") for k in CSV_FIELDS) or None in r:
+                    continue  # cut short (or overlong) by a kill mid-write
+                try:
+                    it = int(r["iteration"])
+                except ValueError:
+                    continue
+                if 1 <= it <= start_iteration:
+                    rows[it] = {k: r[k] for k in CSV_FIELDS}
+    missing = [i for i in range(1, start_iteration + 1) if i not in rows]
+    if missing:
+        log.warning("%s lacks the rows of iterations %s of the resumed run", csv_path, missing)
+    return [rows[i] for i in sorted(rows)]
+
+
 class _MetricsLog:
-    """metrics.csv (rows beyond a resumed iteration are dropped), TensorBoard scalars and success.png."""
+    """metrics.csv (on resume, exactly the rows the checkpoint covers: `_resumed_rows`), TensorBoard scalars
+    and success.png."""
 
     def __init__(self, out_dir: Path, start_iteration: int, enabled: bool):
         self.enabled = enabled
@@ -350,17 +492,21 @@ class _MetricsLog:
             return
         out_dir.mkdir(parents=True, exist_ok=True)
         self.csv_path = out_dir / "metrics.csv"
-        if start_iteration > 0 and self.csv_path.is_file():
-            with self.csv_path.open(newline="") as fh:
-                self.rows = [r for r in csv.DictReader(fh) if float(r["iteration"]) <= start_iteration]
-        with self.csv_path.open("w", newline="") as fh:
+        if start_iteration > 0:
+            self.rows = _resumed_rows(self.csv_path, start_iteration)
+        # Rewritten atomically: a run killed here keeps the file it had.
+        tmp = self.csv_path.with_name(f".{self.csv_path.name}.tmp")
+        with tmp.open("w", newline="") as fh:
             w = csv.DictWriter(fh, CSV_FIELDS)
             w.writeheader()
             w.writerows(self.rows)
+        os.replace(tmp, self.csv_path)
         try:
             from torch.utils.tensorboard import SummaryWriter
 
-            self.writer = SummaryWriter(str(out_dir / "tb"), purge_step=start_iteration + 1 if start_iteration else None)
+            self.writer = SummaryWriter(
+                str(out_dir / "tb"), purge_step=start_iteration + 1 if start_iteration else None
+            )
         except ImportError:  # tensorboard is a declared dependency; keep training if an install lacks it
             log.warning("tensorboard is not installed: no TensorBoard logs")
 
@@ -388,7 +534,11 @@ class _MetricsLog:
 
         it = [int(r["iteration"]) for r in self.rows]
         fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
-        for key, label, style in (("success_rate", "success", "-"), ("held_rate", "held", "-"), ("reward_mean", "reward", "--")):
+        for key, label, style in (
+            ("success_rate", "success", "-"),
+            ("held_rate", "held", "-"),
+            ("reward_mean", "reward", "--"),
+        ):
             ax.plot(it, [float(r[key]) for r in self.rows], style, label=label)
         ax.set_xlabel("iteration")
         ax.set_ylabel("rate (sampled actions)")
@@ -445,15 +595,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int, help="total iterations (train.iterations); with --resume, extends the run")
     p.add_argument("--envs-per-object", type=int, help="train.envs_per_object")
     p.add_argument("--meshdata", metavar="DIR", help="GraspM3-layout meshdata folder (train.meshdata)")
-    p.add_argument("--trajectories", metavar="DIR", help="trajectories: GraspM3 <object>.npy or built-in <object>.npz (train.trajectories)")
+    p.add_argument(
+        "--trajectories",
+        metavar="DIR",
+        help="trajectories: GraspM3 <object>.npy or built-in <object>.npz (train.trajectories)",
+    )
     p.add_argument("--objects", nargs="+", metavar="NAME", help="training objects (train.objects)")
     p.add_argument("--held-out", nargs="+", metavar="NAME", help="objects kept out of training (train.held_out)")
+    shapes.add_mesh_arguments(p, "train")
+    p.add_argument(
+        "--task-config",
+        metavar="JSON",
+        help="TaskConfig overrides for the engine, as `dexwarp replay --config` (train.task_config)",
+    )
     p.add_argument("--demo", metavar="JSON", help="demo file (train.demo)")
     p.add_argument("--encoder", metavar="PT", help="encoder weights (train.encoder)")
     p.add_argument("--hand", metavar="URDF", help="hand URDF (train.hand)")
     p.add_argument("--seed", type=int, help="train.seed")
     p.add_argument("--device", choices=("cpu", "cuda"), help="where the networks run (train.device)")
-    p.add_argument("--lr", type=float, help="set the learning rate now (e.g. on resume: the rate the controller settled on)")
+    p.add_argument(
+        "--lr", type=float, help="set the learning rate now (e.g. on resume: the rate the controller settled on)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_train)
 
@@ -480,10 +642,24 @@ def _cli_config(args: argparse.Namespace, resume: dict | None) -> RunConfig:
             raise ConfigError("--config and --resume: a resumed run keeps its checkpoint's config")
         cfg = RunConfig.from_dict(resume["config"], source=f"checkpoint {args.resume}")
         # --encoder stays allowed: weights that moved are accepted when their identity matches.
-        fixed = {"meshdata": args.meshdata, "trajectories": args.trajectories, "objects": args.objects, "held_out": args.held_out, "demo": args.demo, "envs_per_object": args.envs_per_object, "seed": args.seed}
+        fixed = {
+            "meshdata": args.meshdata,
+            "trajectories": args.trajectories,
+            "objects": args.objects,
+            "held_out": args.held_out,
+            "demo": args.demo,
+            "envs_per_object": args.envs_per_object,
+            "seed": args.seed,
+            "mesh": args.meshes,
+            "mesh_scale": args.mesh_scale,
+            "mesh_up": args.mesh_up,
+            "task_config": args.task_config,
+        }
         given = [k for k, v in fixed.items() if v is not None]
         if given:
-            raise ConfigError(f"--resume: {', '.join('--' + g.replace('_', '-') for g in given)} cannot change a resumed run")
+            raise ConfigError(
+                f"--resume: {', '.join('--' + g.replace('_', '-') for g in given)} cannot change a resumed run"
+            )
     else:
         cfg = load_config(args.config)
     overrides = {
@@ -494,6 +670,10 @@ def _cli_config(args: argparse.Namespace, resume: dict | None) -> RunConfig:
         "trajectories": args.trajectories,
         "objects": tuple(args.objects) if args.objects else None,
         "held_out": tuple(args.held_out) if args.held_out else None,
+        "meshes": tuple(args.meshes) if args.meshes else None,
+        "mesh_scale": args.mesh_scale,
+        "mesh_up": args.mesh_up,
+        "task_config": args.task_config,
         "demo": args.demo,
         "encoder": args.encoder,
         "hand": args.hand,
@@ -516,7 +696,7 @@ def _run_train(args: argparse.Namespace) -> int:
                 f"dexwarp train: {len(trainer.data.train)} objects × {tc.envs_per_object} envs = "
                 f"{len(trainer.data.train) * tc.envs_per_object} episodes per iteration on {trainer.world_size} rank(s), "
                 f"{tc.iterations} iterations (from {trainer.iteration}); held out: {', '.join(trainer.data.held_out) or 'none'}\n"
-                f"  hand: {trainer.hand_label}; profile {trainer.profile}; demo: {paths.portable(trainer.demo_path)}; "
+                f"  hand: {trainer.hand_label}; profile {trainer.profile}; mass {trainer.mass:g} kg, friction {trainer.friction:g}; demo: {paths.portable(trainer.demo_path)}; "
                 f"encoder {trainer.encoder.identity[:12]} ({paths.portable(trainer.encoder.source)}); lr {trainer.ppo.lr:.2e}; out: {tc.out_dir}"
             )
         start = time.perf_counter()
@@ -525,7 +705,9 @@ def _run_train(args: argparse.Namespace) -> int:
             took = time.perf_counter() - start
             if history:
                 last = history[-1]
-                print(f"trained {trainer.iteration} iterations ({len(history)} now, {took:.0f} s): success {last['success_rate']:.3f}, held {last['held_rate']:.3f}, lr {last['lr']:.2e}")
+                print(
+                    f"trained {trainer.iteration} iterations ({len(history)} now, {took:.0f} s): success {last['success_rate']:.3f}, held {last['held_rate']:.3f}, lr {last['lr']:.2e}"
+                )
             print(f"checkpoint: {Path(cfg.train.out_dir) / CHECKPOINT_FILE}")
         return 0
     finally:
