@@ -63,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         default="{}",
         help='JSON task-config overrides for both engines, e.g. \'{"solver": {"substeps": 4, "pgs_iterations": 16}}\'',
     )
+    parser.add_argument("--json", metavar="PATH", help="also write the measured figures here")
     args = parser.parse_args(argv)
 
     cores = os.cpu_count() or 1
@@ -101,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     # MuJoCo, one thread, fixed length: the cross-check's model, and with MuJoCo's soft friction (no noslip
     # pass, its cheapest stable configuration: the ratio on the last line is against the faster of the two)
     mj_eps = scenario.episodes[:n_mj]
-    sps_mj = {}
+    sps_mj: dict[int, float] = {}
+    mj_report: dict[str, dict] = {}
     for noslip in dict.fromkeys((scenario.noslip_iterations, 0)):
         t_build = t_sim = 0.0
         steps_mj = substeps_mj = 0
@@ -113,6 +115,14 @@ def main(argv: list[str] | None = None) -> int:
             steps_mj += int(r["steps"])
             substeps_mj += int(r["mj_steps"])
         sps_mj[noslip] = steps_mj / t_sim
+        mj_report[f"noslip_{noslip}"] = {
+            "episodes": len(mj_eps),
+            "physics_steps": steps_mj,
+            "mj_steps": substeps_mj,
+            "seconds": round(t_sim, 3),
+            "steps_per_second_per_core": round(sps_mj[noslip], 1),
+            "compile_ms_per_episode": round(t_build / len(mj_eps) * 1e3, 1),
+        }
         print(
             f"MuJoCo, noslip iterations {noslip} (1 thread): {steps_mj} physics steps ({substeps_mj} mj_step of "
             f"{scenario.task_config['timing']['physics_dt'] / mjmodel.MJ_SUBSTEPS * 1e3:.3f} ms) in {t_sim:.2f} s: "
@@ -124,10 +134,12 @@ def main(argv: list[str] | None = None) -> int:
 
     # dexwarp scaling
     base = None
+    scaling: dict[str, float] = {}
     for k in threads:
         _, t = _timed(lambda k=k: scenario.engine.rollout(batch, early_stop=False, num_threads=k))
         eps = len(episodes) / t
         base = base or eps
+        scaling[str(k)] = round(eps, 3)
         print(
             f"dexwarp {k} thread(s): {eps:.2f} episodes/s ({eps / base:.2f}× of 1 thread, {steps_dw / t:,.0f} steps/s)"
         )
@@ -142,6 +154,26 @@ def main(argv: list[str] | None = None) -> int:
     for noslip, sps in sps_mj.items():
         print(f"ratio dexwarp/mujoco (noslip iterations {noslip}) per core: {sps_dw / sps:.2f}")
     print(f"ratio dexwarp/mujoco per core: {sps_dw / max(sps_mj.values()):.2f}")
+    if args.json:
+        report = {
+            "scenes": scenario.source,
+            "profile": args.profile,
+            "config": json.loads(args.config),
+            "cores": cores,
+            "dexwarp": {
+                "episodes": len(episodes),
+                "physics_steps": steps_dw,
+                "seconds": round(t_dw, 3),
+                "steps_per_second_per_core": round(sps_dw, 1),
+                "episodes_per_second_by_threads": scaling,
+                "early_stop_episodes_per_second": round(len(episodes) / t_es, 3),
+            },
+            "mujoco": mj_report,
+            "ratio_per_core": {k: round(sps_dw / v["steps_per_second_per_core"], 3) for k, v in mj_report.items()},
+            "ratio_per_core_vs_faster_mujoco": round(sps_dw / max(sps_mj.values()), 3),
+        }
+        with open(args.json, "w") as fh:
+            fh.write(json.dumps(report, indent=2) + "\n")
     return 0
 
 

@@ -227,7 +227,7 @@ def make_scenario(
         objs = objs.subset(objs.names[:1]) if first_object_only else objs
         per_object = [mesh_set.episodes[name] for name in objs.names]
         episodes = builtin_episodes(objs, max_episodes, mass=mass, friction=friction, per_object=per_object)
-        source = f"mesh files with scripted grasps ({', '.join(str(f) for f in mesh_set.files)})"
+        source = f"mesh files with scripted grasps ({', '.join(paths.portable(f) for f in mesh_set.files)})"
     elif trajectories is not None:
         names = (
             list(object_names)
@@ -241,7 +241,7 @@ def make_scenario(
         episodes = graspm3_replays(
             trajectories, names, max_episodes, mass=mass, friction=friction, rewrap=profile == "challenge"
         )
-        source = f"GraspM3 replays ({trajectories})"
+        source = f"GraspM3 replays ({paths.portable(trajectories)})"
     else:
         objs = objects.builtin(list(object_names) if object_names else None)
         objs = objs.subset(objs.names[:1]) if first_object_only else objs

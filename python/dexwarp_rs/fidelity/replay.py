@@ -677,7 +677,9 @@ def run(args: argparse.Namespace) -> int:
             isaac_states = grasp_stats.load_states(args.isaac_states)
         if states is not None and pairs:
             report["grasp_stats"] = grasp_comparison(states, isaac_states, pairs)
-            report["grasp_stats"]["isaac_states_file"] = args.isaac_states if isaac_states is not None else None
+            report["grasp_stats"]["isaac_states_file"] = (
+                paths.portable(args.isaac_states) if isaac_states is not None else None
+            )
         if not args.no_failure_features:
             labelled = np.flatnonzero([x is not None and x.label in ("success", "failure") for x in lab])
             feats = failure_features(rs, labelled, objs, hand, cfg)
