@@ -571,7 +571,7 @@ def run(args: argparse.Namespace) -> int:
     traj_dir = Path(args.trajectories)
     all_names = graspm3.list_objects(traj_dir)
     names, half_names = select_objects(all_names, args.objects, args.half, args.half_seed)
-    overrides = json.loads(Path(args.config).read_text()) if args.config else {}
+    overrides = engine_mod.read_task_config(args.config)
     engine, hand_label = engine_mod.make_engine(args.hand, {"profile": args.profile, **overrides})
     objs = objects.from_graspm3(args.meshdata, names)
     ids = dict(zip(objs.names, objs.register(engine)))
