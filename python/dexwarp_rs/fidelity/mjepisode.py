@@ -6,6 +6,8 @@ away, the object placed where the engine places it, ``warmup_steps`` physics ste
 then each plan frame as the target of ``steps_per_control`` physics steps, the success latch updated after each
 (and once at control step 0). MuJoCo's warning counters are read after every physics step: an auto-reset (bad
 qacc/qpos/qvel) or a non-finite state ends the episode as diverged (status 1), which counts as a failed episode.
+Under the quirk ``object_asset_damping`` each physics step ends with Isaac Gym's object angular damping and spin
+cap, as the rapier scene's steps do (``MujocoScene.physics_step``).
 
 Only the physics and this loop are Python's. The task's rules are the engine's, called on the scene's
 ``engine`` (a ``_native.Engine``): the joint targets of a command (``joint_targets``), the spawn position
@@ -83,6 +85,10 @@ class MujocoScene:
         self.obj_qadr = int(m.jnt_qposadr[obj_joint.id])
         self.obj_dadr = int(m.jnt_dofadr[obj_joint.id])
         self.obj_body = int(m.body("object").id)
+        self._obj_com = np.array(m.body_ipos[self.obj_body])  # in the body frame
+        p = self.params
+        self._spin_decay = 1.0 / (1.0 + p.object_angular_damping * p.physics_dt)
+        self._asset_damping = self._spin_decay != 1.0 or math.isfinite(p.object_max_angular_velocity)
         self.palm_body = int(m.body(f"hand/{self.spec.palm_link['name']}").id)
         root = m.body(f"hand/{self.spec.links[0]['name']}").id
         self.hand_bodies = [b for b in range(m.nbody) if self._is_under(b, root) and b != root]
@@ -130,9 +136,11 @@ class MujocoScene:
     def touching_hand(self) -> bool:
         """Whether a hand collider is within the task's ``touch_distance`` of the object. ``mj_geomDistance``
         returns its ``distmax`` for anything farther, so it looks 1 mm beyond, as the engine does (scene.rs
-        ``object_touches_hand``)."""
+        ``object_touches_hand``). A contact counts by its distance: under ``contact_offset_per_shape`` MuJoCo
+        keeps contacts up to 4 mm apart, beyond the touch distance."""
         d = self.data
-        if len(self._hand_object_contacts()):
+        contacts = self._hand_object_contacts()
+        if len(contacts) and float(np.min(d.contact.dist[: d.ncon][contacts])) <= self.params.touch_distance:
             return True
         reach = self.params.touch_distance
         fromto = np.zeros(6)
@@ -145,8 +153,8 @@ class MujocoScene:
     def hand_object_contact(self) -> tuple[float, float]:
         """Hand–object contact now: (total normal force in N, deepest penetration in m ≥ 0), as the engine's
         ``trace_contact`` (scene.rs ``hand_object_contact``): per (hand geom, object geom) pair the magnitude
-        of the summed normal forces, summed over the pairs; contacts MuJoCo keeps inside the margin count
-        with penetration 0."""
+        of the summed normal forces, summed over the pairs; contacts MuJoCo keeps in the detection gap (quirk
+        ``contact_offset_per_shape``) are inactive and count with penetration 0 and no force."""
         m, d = self.model, self.data
         per_pair: dict[tuple[int, int], np.ndarray] = {}
         depth = 0.0
@@ -220,7 +228,8 @@ class MujocoScene:
         return n
 
     def physics_step(self, targets: np.ndarray) -> str:
-        """One physics step (``substeps`` MuJoCo steps) towards ``targets``; returns "" or why it diverged."""
+        """One physics step (``substeps`` MuJoCo steps) towards ``targets``, then the object's asset damping under
+        its quirk (``_damp_object_spin``); returns "" or why it diverged."""
         mujoco = self.mujoco
         m, d = self.model, self.data
         d.ctrl[:] = targets
@@ -237,12 +246,45 @@ class MujocoScene:
                 self._bias_d[:] = -kd * s
             mujoco.mj_step(m, d)
         self.mj_steps += substeps
+        if self._asset_damping:
+            self._damp_object_spin()
         for name in _WARNINGS_FATAL:
             if d.warning[self._warn_ids[name]].number:
                 return f"MuJoCo warning {name} (auto-reset) at step {self.mj_steps}"
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             return f"non-finite state at MuJoCo step {self.mj_steps}"
         return ""
+
+    def _damp_object_spin(self) -> None:
+        """Isaac Gym's object asset damping (quirk ``object_asset_damping``) at the end of a physics step, as the
+        rapier scene applies it (scene.rs ``place_object``, ``cap_object_spin``): the angular velocity divided by
+        1 + c·dt (PhysX's and rapier's damping is a rate, independent of the inertia), then scaled down to
+        ``max_angular_velocity`` if faster, keeping its axis.
+
+        Applied to the state, per physics step, because that is exact: MuJoCo's joint damping is a torque −d·q̇
+        on the free joint's rotational dofs, which are the body frame's axes, not the object's principal axes, so
+        no diagonal ``dof_damping`` equals c × the inertia; and MuJoCo would apply it every MuJoCo step. The
+        centre of mass keeps its velocity, as in rapier (whose linear velocity is the com's; MuJoCo's free joint
+        moves the body origin). A non-finite spin is left to the divergence check."""
+        d = self.data
+        a = self.obj_dadr
+        w = d.qvel[a + 3 : a + 6].copy()  # body frame
+        speed = math.sqrt(float(w @ w))
+        if not (math.isfinite(speed) and speed > 0.0):
+            return
+        s = self._spin_decay
+        cap = self.params.object_max_angular_velocity
+        if speed * s > cap:
+            s = cap / speed
+        if s == 1.0:
+            return
+        quat = d.qpos[self.obj_qadr + 3 : self.obj_qadr + 7]
+        quat = quat / np.linalg.norm(quat)
+        w_world, com_world = np.zeros(3), np.zeros(3)
+        self.mujoco.mju_rotVecQuat(w_world, w, quat)
+        self.mujoco.mju_rotVecQuat(com_world, self._obj_com, quat)
+        d.qvel[a : a + 3] += (1.0 - s) * np.cross(w_world, com_world)  # v_origin = v_com − ω × r
+        d.qvel[a + 3 : a + 6] = s * w
 
 
 def run_episode(

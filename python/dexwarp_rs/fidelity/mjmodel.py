@@ -60,8 +60,24 @@ MuJoCo port of the challenge task needed to be stable):
   ``CONTACT_TIMECONST`` (2 ms, critically damped) and impedance ``CONTACT_IMPEDANCE`` (0.99): stiff
   enough that a squeezed 20 g object sinks < 0.1 mm, soft enough to be stable at 1/720 s. MuJoCo's
   ``refsafe`` floors the time constant at 2 steps (2.8 ms at 1/720 s); it is left on, for stability.
-  No contact margin (MuJoCo 4 holds bodies apart at the margin even with an equal ``gap``): the held
-  rule's "touching the hand" (within the task's ``touch_distance``) is measured with ``mj_geomDistance``.
+  No contact margin (since MuJoCo 3.9 ``margin`` inflates the geoms: bodies rest apart at it, whatever the
+  ``gap``): the held rule's "touching the hand" (within the task's ``touch_distance``) is measured with
+  ``mj_geomDistance``.
+* Contact detection distance (quirk ``contact_offset_per_shape``): PhysX makes contacts within the sum of the
+  two shapes' ``contact_offset`` (``contact.prediction_distance`` each, 2 × 2 mm), and so does the rapier engine
+  (twice its per-pair prediction distance). Here every geom the object meets (its pieces, the hand's colliders,
+  the table, the ground) gets ``gap`` = ``prediction_distance`` and ``margin`` 0, and an explicit pair the sum:
+  MuJoCo sums a pair's geom values (since 3.5), detects contacts within margin + gap and makes force only
+  below margin, so contacts form within 4 mm but nothing pushes before the geoms touch
+  (``detection_margin_gap`` gives older MuJoCo's equivalent). For MuJoCo this is detection only: a contact in
+  the gap is inactive (``efc_address`` −1) and exerts nothing (rapier's prediction distance instead makes
+  speculative contacts that act). It is not bitwise neutral: MuJoCo's multi-contact picks a face contact's
+  points among those within the detection distance, so where more points penetrate than it keeps it may
+  keep others, as deep; marginal grasps then go either way, as under any small perturbation. The held
+  rule's touching test and ``hand_object_contact`` count such contacts by their distance, not their presence.
+* Object asset damping (quirk ``object_asset_damping``: angular damping ``object.angular_damping`` and the spin
+  cap ``object.max_angular_velocity``) is not in the model: ``mjepisode``'s physics step applies it to the
+  object's velocity after each physics step, as the rapier scene does (its docstring says why).
 * Friction that sticks: ``noslip_iterations`` = ``NOSLIP_ITERATIONS`` (10). MuJoCo's friction rows are
   soft constraints like its normal rows, so a contact well inside its friction cone still slides at a speed
   proportional to the tangential force ("creep", at the default ``impratio`` = 1): a 20 g box pressed on the
@@ -85,6 +101,7 @@ MuJoCo port of the challenge task needed to be stable):
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -158,6 +175,13 @@ class TaskParams:
     keep_density_inertia: bool
     drive_effort_limits: bool
     touch_distance: float  # how close a hand collider counts as touching (measured in MuJoCo for ``held``)
+    # Isaac Gym's object asset damping (quirk ``object_asset_damping``), applied by ``mjepisode``; without the
+    # quirk no damping (0) and no cap (inf)
+    object_angular_damping: float  # 1/s, ``object.angular_damping``
+    object_max_angular_velocity: float  # rad/s, ``object.max_angular_velocity``
+    # each shape's contact detection distance (quirk ``contact_offset_per_shape``: ``contact.prediction_distance``,
+    # a pair's is twice it); without the quirk 0 (no margin or gap in the model)
+    contact_offset: float
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any]) -> TaskParams:
@@ -189,6 +213,15 @@ class TaskParams:
             keep_density_inertia=bool(get("quirks", "keep_density_inertia")),
             drive_effort_limits=bool(get("quirks", "drive_effort_limits")),
             touch_distance=float(get("criteria", "touch_distance")),
+            object_angular_damping=(
+                float(get("object", "angular_damping")) if get("quirks", "object_asset_damping") else 0.0
+            ),
+            object_max_angular_velocity=(
+                float(get("object", "max_angular_velocity")) if get("quirks", "object_asset_damping") else math.inf
+            ),
+            contact_offset=(
+                float(get("contact", "prediction_distance")) if get("quirks", "contact_offset_per_shape") else 0.0
+            ),
         )
 
     @property
@@ -199,6 +232,20 @@ class TaskParams:
 def _vec3(value: Any) -> tuple[float, float, float]:
     x, y, z = (float(v) for v in value)
     return (x, y, z)
+
+
+def detection_margin_gap(contact_offset: float, version: str) -> tuple[tuple[float, float], tuple[float, float]]:
+    """((margin, gap) of a geom, (margin, gap) of an explicit pair) that make MuJoCo ``version`` detect contacts
+    within 2 × ``contact_offset`` per pair and push only once the geoms touch (module docstring). The semantics
+    changed twice (MuJoCo changelog): since 3.9 ``margin`` inflates the geom and ``gap`` only extends detection
+    beyond it, before ``margin`` was the detection distance and force began below ``margin − gap``; since 3.5 a
+    pair sums its geoms' values, before it took the larger."""
+    major_minor = tuple(int(v) for v in re.findall(r"\d+", version)[:2])
+    pair = 2.0 * contact_offset
+    if major_minor >= (3, 9):
+        return (0.0, contact_offset), (0.0, pair)
+    geom = contact_offset if major_minor >= (3, 5) else pair
+    return (geom, geom), (pair, pair)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -559,6 +606,12 @@ def build_spec(
     default.geom.solimp = np.r_[solimp, default.geom.solimp[3:]]
     default.joint.solref_limit = solref
     default.joint.solimp_limit = np.r_[solimp, default.joint.solimp_limit[3:]]
+    # contact detection distance (quirk contact_offset_per_shape): on every geom the object meets and on pairs
+    detect: dict[str, float] = {}
+    pair_detect: dict[str, float] = {}
+    if tp.contact_offset > 0:
+        (g_margin, g_gap), (p_margin, p_gap) = detection_margin_gap(tp.contact_offset, mujoco.__version__)
+        detect, pair_detect = dict(margin=g_margin, gap=g_gap), dict(margin=p_margin, gap=p_gap)
 
     world = spec.worldbody
     world.add_light(pos=[0.0, -1.0, 2.0], dir=[0.0, 0.5, -1.0], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
@@ -570,6 +623,7 @@ def build_spec(
         conaffinity=_STATIC_BITS[1],
         friction=_friction3(tp.ground_friction),
         rgba=_RGBA_GROUND,
+        **detect,
     )
     table_half = np.asarray(tp.table_size) / 2
     world.add_geom(
@@ -581,6 +635,7 @@ def build_spec(
         conaffinity=_STATIC_BITS[1],
         friction=_friction3(tp.table_friction),
         rgba=_RGBA_TABLE,
+        **detect,
     )
 
     # hand bodies, depth first in the description's joint order
@@ -591,7 +646,11 @@ def build_spec(
         joint_of_child[j.child] = k
     hand_geoms: list[str] = []
     hand_attrs = dict(
-        contype=_HAND_BITS[0], conaffinity=_HAND_BITS[1], friction=_friction3(tp.hand_friction), rgba=_RGBA_HAND
+        contype=_HAND_BITS[0],
+        conaffinity=_HAND_BITS[1],
+        friction=_friction3(tp.hand_friction),
+        rgba=_RGBA_HAND,
+        **detect,
     )
 
     def add_link(parent_body, link_idx: int) -> None:
@@ -658,6 +717,7 @@ def build_spec(
             conaffinity=obj_bits[1],
             friction=_friction3(piece_friction[k]),
             rgba=_RGBA_OBJECT,
+            **detect,
         )
     if use_pairs:
         for k, row in enumerate(combined):
@@ -668,6 +728,7 @@ def build_spec(
                     condim=3,
                     friction=[mu_c, mu_c, TORSION_FRICTION, ROLLING_FRICTION, ROLLING_FRICTION],
                     solref=solref,
+                    **pair_detect,
                 )
                 pair.solimp = np.r_[solimp, pair.solimp[3:]]
 
