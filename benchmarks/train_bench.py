@@ -11,8 +11,9 @@ simulation alone, the ratio to the baseline, and whether the run's outcomes are 
   (observe, then rollout from scratch), as before the warm-up cache;
 - `reuse`: the warm-up cache (`train.warmup_cache`, default 512): rollouts continue from the worlds observe
   left, and iterations of a rotation window (`train.rotate_every`) observe their episodes from the cache;
-- `reuse+early_stop`: also `train.early_stop` (outcome-preserving on the built-in assets, not provably);
-- `baseline+1thread`, `reuse+1thread`: the learner on one torch thread (`train.torch_threads = 1`, the default
+- `reuse+early_stop`: also `train.early_stop` (an episode ends once its object rests out of the hand's reach for
+  the rest of the plan, `TaskConfig.early_stop`, so `success` and `held` cannot change);
+- `baseline+1thread`, `reuse+1thread`, `reuse+early_stop+1thread`: the learner on one torch thread (`train.torch_threads = 1`, the default
   since it was measured here; the others run on torch's default, one per core, as `dexwarp train` did before).
   The PPO update's summation order depends on the thread count, so weights are compared between runs of equal
   thread count only.
@@ -41,6 +42,7 @@ VARIANTS = {
     "reuse+early_stop": dict(early_stop=True, torch_threads=0),
     "baseline+1thread": dict(warmup_cache=0, early_stop=False, torch_threads=1),
     "reuse+1thread": dict(early_stop=False, torch_threads=1),
+    "reuse+early_stop+1thread": dict(early_stop=True, torch_threads=1),
 }
 
 

@@ -87,7 +87,7 @@ def test_early_stop_keeps_success_and_held_on_the_builtin_assets(runs):
         assert np.array_equal(stopped[k], full[k]), k
     early = stopped["steps"] < full["steps"]
     assert np.all(stopped["steps"] <= full["steps"])
-    # The rule fired (the comparison is not vacuous): grasped, dropped, at rest, out of the hand's reach.
+    # The rule fired (the comparison is not vacuous): the object at rest, out of the hand's reach.
     assert early.sum() >= 3, f"only {early.sum()} of {len(eps)} episodes stopped early"
     assert not np.any(full["held"][early])
 

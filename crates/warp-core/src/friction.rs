@@ -65,6 +65,10 @@ pub struct HandObjectFriction {
     inv_dt: f32,
     break_distance: f32,
     slip_ratio: f32,
+    /// Patch reduction: at most this many solver contacts per hand–object manifold (0: all), one when
+    /// they all lie within `patch_merge_distance` of each other.
+    patch_contacts: usize,
+    patch_merge_distance: f32,
     state: Mutex<State>,
 }
 
@@ -91,8 +95,25 @@ impl HandObjectFriction {
             inv_dt: (1.0 / dt) as f32,
             break_distance: break_distance as f32,
             slip_ratio: slip_ratio as f32,
+            patch_contacts: 0,
+            patch_merge_distance: 0.0,
             state: Mutex::new(State::default()),
         }
+    }
+
+    /// No friction mechanism of its own (a hook that only reduces patches, [`Self::with_patches`]).
+    pub fn plain(dt: f64) -> HandObjectFriction {
+        HandObjectFriction::new(1.0, 1.0, 0.0, dt)
+    }
+
+    /// Keeps at most `contacts` solver contacts per hand–object manifold, the farthest apart, and one
+    /// (the deepest) when the farthest pair is closer than `merge_distance`: PhysX's friction patch has
+    /// ≤ 2 anchors and one when they are within its correlation distance (isaac-physx.md §2, lead H4).
+    /// `contacts` = 0 keeps them all.
+    pub fn with_patches(mut self, contacts: usize, merge_distance: f64) -> HandObjectFriction {
+        self.patch_contacts = contacts;
+        self.patch_merge_distance = merge_distance as f32;
+        self
     }
 
     /// Call once before each `step_with_events`: starts a new step and forgets contacts that were absent
@@ -126,6 +147,8 @@ impl Clone for HandObjectFriction {
             inv_dt: self.inv_dt,
             break_distance: self.break_distance,
             slip_ratio: self.slip_ratio,
+            patch_contacts: self.patch_contacts,
+            patch_merge_distance: self.patch_merge_distance,
             state: Mutex::new(state),
         }
     }
@@ -147,6 +170,9 @@ impl PhysicsHooks for HandObjectFriction {
         let (pose1, pose2) = (*r1.position(), *r2.position());
         let (c1, c2) = (ctx.collider1, ctx.collider2);
         let Some(m) = ctx.rigid_mut() else { return };
+        if self.patch_contacts > 0 {
+            reduce_patch(m.solver_contacts, self.patch_contacts, self.patch_merge_distance);
+        }
         if self.creep > 0.0 {
             for sc in m.solver_contacts.iter_mut() {
                 let Some(pt) = m.manifold.points.get(sc.contact_indices()[0] as usize) else {
@@ -198,4 +224,41 @@ impl PhysicsHooks for HandObjectFriction {
         st.kept += kept;
         st.renewed += renewed;
     }
+}
+
+/// Keeps at most `max` of `contacts` (≥ 1): with `max` ≥ 2 the pair farthest apart (and, beyond 2, the
+/// deepest of the rest), or only the deepest when that pair is closer than `merge`.
+fn reduce_patch(contacts: &mut Vec<SolverContact>, max: usize, merge: f32) {
+    if contacts.len() <= 1 {
+        return;
+    }
+    let deepest = (0..contacts.len())
+        .min_by(|&a, &b| contacts[a].dist.total_cmp(&contacts[b].dist))
+        .expect("non-empty");
+    let (mut far, mut far_d) = ((deepest, deepest), -1.0f32);
+    for i in 0..contacts.len() {
+        for j in i + 1..contacts.len() {
+            let d = (contacts[i].anchor1 - contacts[j].anchor1).length();
+            if d > far_d {
+                (far, far_d) = ((i, j), d);
+            }
+        }
+    }
+    if far_d < merge || max == 1 {
+        let keep = contacts[deepest];
+        contacts.clear();
+        contacts.push(keep);
+        return;
+    }
+    if contacts.len() <= max {
+        return;
+    }
+    let mut order: Vec<usize> = (0..contacts.len()).filter(|&k| k != far.0 && k != far.1).collect();
+    order.sort_by(|&a, &b| contacts[a].dist.total_cmp(&contacts[b].dist));
+    let kept: Vec<SolverContact> = [far.0, far.1]
+        .into_iter()
+        .chain(order.into_iter().take(max - 2))
+        .map(|k| contacts[k])
+        .collect();
+    *contacts = kept;
 }

@@ -2,7 +2,7 @@
 //! on a simulated LinkerHand O6, thousands of episodes in parallel, deterministically.
 //!
 //! Kernels (pure math, `method.md` §1–3): [`euler`], [`demo`], [`warp`], [`plan`].
-//! Physics (the challenge task, `task-spec.md` §12): [`mesh`], [`hand`], [`object`], [`task`], [`friction`], [`scene`],
+//! Physics (the challenge task, `task-spec.md` §12): [`mesh`], [`hand`], [`object`], [`task`], [`friction`], [`projection`], [`scene`],
 //! [`rollout`].
 
 pub mod error;
@@ -17,6 +17,7 @@ pub mod friction;
 pub mod hand;
 pub mod mesh;
 pub mod object;
+pub mod projection;
 pub mod rollout;
 pub mod scene;
 pub mod task;

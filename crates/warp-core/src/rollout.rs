@@ -15,8 +15,9 @@
 //!   episode runs under `catch_unwind`) ends that episode only, with status [`Status::Diverged`] and a
 //!   reason; its outcome fields are false / NaN (a diverged world says nothing about the grasp), what was
 //!   measured before (the warm-up observation, the trace so far) is kept.
-//! - **Early stop** (optional, off by default): the rule of [`crate::task::EarlyStop`]; `steps` tells how
-//!   far an episode ran, and the final fields describe the state where it stopped.
+//! - **Early stop** (optional): the rule of [`crate::task::EarlyStop`] (the object at rest out of the hand's
+//!   reach for the rest of the plan, so `success` and `held` cannot change); `steps` tells how far an
+//!   episode ran, and the final fields describe the state where it stopped.
 //! - **Determinism**: each episode is one single-threaded world built from the same template, so results
 //!   are bitwise identical for any thread count and across runs; rayon runs episodes, not steps.
 //! - **Warm-up reuse**: the reset and warm-up do not depend on the plan, only on the episode's object id,
@@ -36,7 +37,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Mutex};
 
-use nalgebra::{Isometry3, Matrix3};
+use nalgebra::{Isometry3, Matrix3, Point3};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -702,6 +703,8 @@ impl Engine {
         let mut max_lift: f64 = 0.0;
         let mut obj = obj0;
         let mut quiet = 0;
+        // The links' positions under every frame's targets, for the early stop (computed when first needed).
+        let mut reach: Option<Vec<Vec<Point3<f64>>>> = None;
 
         for (k, frame) in e.plan.iter().take(plan_len).enumerate() {
             scene.set_targets(&tpl.joint_targets(frame));
@@ -720,11 +723,14 @@ impl Engine {
             record_row(scene, &obj, &mut trace);
             if early_stop {
                 let es = &cfg.early_stop;
-                let dropped = max_lift >= es.grasped_lift
-                    && lift < crit.held_min_lift
-                    && scene.object_speed() < es.rest_speed
-                    && !scene.object_touches_hand();
-                quiet = if dropped { quiet + 1 } else { 0 };
+                let at_rest =
+                    scene.object_speed() < es.rest_speed && scene.object_angular_speed() < es.rest_angular_speed;
+                let decided = at_rest && {
+                    let path = reach
+                        .get_or_insert_with(|| e.plan.iter().take(plan_len).map(|f| tpl.link_origins(f)).collect());
+                    scene.out_of_reach(&path[k + 1..], es.reach_margin)
+                };
+                quiet = if decided { quiet + 1 } else { 0 };
                 if quiet >= es.quiet_steps {
                     break;
                 }

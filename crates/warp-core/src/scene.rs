@@ -34,7 +34,7 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::math::{Pose, Rotation, Vector};
 use rapier3d::parry::bounding_volume::BoundingVolume;
 use rapier3d::parry::query;
@@ -45,6 +45,7 @@ use crate::error::{Error, Result};
 use crate::friction::HandObjectFriction;
 use crate::hand::{self, ColliderShape, HandModel, JointKind, NUM_COMMANDS, NUM_JOINTS};
 use crate::object::ObjectShape;
+use crate::projection::{self, SurfaceProjection, collider_pose};
 use crate::task::{FrictionCombine, FrictionModelChoice, TaskConfig};
 
 // ------------------------------------------------------------------------------------------------
@@ -121,6 +122,8 @@ struct LinkTemplate {
     inertia: Matrix3<f64>,
     mass_kg: f64,
     colliders: Vec<(Pose, SharedShape)>,
+    /// Radius of a sphere about the link frame's origin that holds every collider of the link, m (0: none).
+    radius: f64,
 }
 
 struct JointTemplate {
@@ -160,7 +163,17 @@ impl SceneTemplate {
         let mut links = Vec::with_capacity(hand.links.len());
         for (li, link) in hand.links.iter().enumerate() {
             let mut colliders = Vec::new();
+            let mut radius: f64 = 0.0;
             for (ci, c) in link.colliders.iter().enumerate() {
+                let t = c.pose.translation.vector.norm();
+                radius = radius.max(match &c.shape {
+                    ColliderShape::ConvexHull { points } => {
+                        points.iter().map(|p| (c.pose * p).coords.norm()).fold(0.0, f64::max)
+                    }
+                    ColliderShape::Cuboid { half_extents: h } => t + h.norm(),
+                    ColliderShape::Capsule { half_height, radius } => t + half_height + radius,
+                    ColliderShape::Sphere { radius } => t + radius,
+                });
                 let shape = match &c.shape {
                     ColliderShape::ConvexHull { points } => {
                         let pts: Vec<Vector> = points.iter().map(|p| to_vec(&p.coords)).collect();
@@ -198,6 +211,7 @@ impl SceneTemplate {
                 inertia: link.inertia,
                 mass_kg: link.mass,
                 colliders,
+                radius,
             });
         }
         let mut joints = Vec::with_capacity(NUM_JOINTS);
@@ -277,6 +291,20 @@ impl SceneTemplate {
         &self.config
     }
 
+    /// World positions of every link frame's origin with the joints at `command`'s targets (forward
+    /// kinematics from the hand root; what the hand reaches once it tracks them).
+    pub fn link_origins(&self, command: &[f64; NUM_COMMANDS]) -> Vec<Point3<f64>> {
+        let root = Isometry3::from_parts(
+            Translation3::from(Vector3::from(self.config.scene.hand_root)),
+            UnitQuaternion::identity(),
+        );
+        self.hand
+            .link_poses(&self.joint_targets(command), root)
+            .iter()
+            .map(|p| Point3::from(p.translation.vector))
+            .collect()
+    }
+
     /// The rapier integration parameters every scene uses (from `config.timing`, `.solver`, `.contact`).
     pub fn integration_parameters(&self) -> &IntegrationParameters {
         &self.params
@@ -328,6 +356,8 @@ pub struct Scene<'t> {
     /// Rigid body of each hand link (index = `HandModel::links` index).
     links: Vec<RigidBodyHandle>,
     hand_colliders: Vec<ColliderHandle>,
+    /// The ground's and the table's colliders.
+    fixed_colliders: Vec<ColliderHandle>,
     multibody: MultibodyIndex,
     /// Multibody link id of each hand link (index = `HandModel::links` index).
     mb_links: Vec<usize>,
@@ -336,6 +366,8 @@ pub struct Scene<'t> {
     object: Option<(RigidBodyHandle, Vec<ColliderHandle>)>,
     /// The hand–object friction hook ([`crate::friction`]), when `contact.friction_anchors` or `friction_creep` is on.
     friction: Option<HandObjectFriction>,
+    /// The hard-contact pass ([`crate::projection`]), when `contact.surface_projection` is on.
+    projection: Option<SurfaceProjection>,
 }
 
 impl<'t> Scene<'t> {
@@ -350,7 +382,7 @@ impl<'t> Scene<'t> {
 
         // Ground: the plane z = 0 (§2).
         let ground = world.insert_body(RigidBodyBuilder::fixed());
-        world.insert_collider(
+        let ground_collider = world.insert_collider(
             ColliderBuilder::new(SharedShape::halfspace(Vector::Z))
                 .friction(cfg.scene.ground_friction as f32)
                 .friction_combine_rule(rule)
@@ -360,7 +392,7 @@ impl<'t> Scene<'t> {
         // Table: a fixed box standing on the ground, top at z = table_size.z (§2).
         let [tx, ty, tz] = cfg.scene.table_size;
         let table = world.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, (tz / 2.0) as f32)));
-        world.insert_collider(
+        let table_collider = world.insert_collider(
             ColliderBuilder::cuboid((tx / 2.0) as f32, (ty / 2.0) as f32, (tz / 2.0) as f32)
                 .friction(cfg.scene.table_friction as f32)
                 .friction_combine_rule(rule)
@@ -440,19 +472,24 @@ impl<'t> Scene<'t> {
             ))
         } else if c.friction_creep > 0.0 {
             Some(HandObjectFriction::creep(c.friction_creep, dt))
+        } else if c.patch_contacts > 0 {
+            Some(HandObjectFriction::plain(dt))
         } else {
             None
-        };
+        }
+        .map(|h| h.with_patches(c.patch_contacts, c.patch_merge_distance));
         let mut scene = Scene {
             template,
             world,
             links,
             hand_colliders,
+            fixed_colliders: vec![ground_collider, table_collider],
             multibody,
             mb_links,
             dofs,
             object: None,
             friction,
+            projection: SurfaceProjection::of(cfg),
         };
         scene.set_joint_positions(q);
         scene.set_targets(q);
@@ -601,6 +638,16 @@ impl<'t> Scene<'t> {
             }
             None => self.world.step(),
         }
+        if let (Some(pass), Some((body, pieces))) = (&self.projection, &self.object) {
+            let bodies = projection::Bodies {
+                multibody: self.multibody,
+                hand: &self.hand_colliders,
+                object: *body,
+                object_pieces: pieces,
+                fixed: &self.fixed_colliders,
+            };
+            pass.apply(&mut self.world, &bodies);
+        }
         self.cap_object_spin();
         let q = self.world.quarantine();
         if !q.is_empty() {
@@ -694,6 +741,57 @@ impl<'t> Scene<'t> {
         self.world.bodies[self.object_body()].linvel().length() as f64
     }
 
+    /// Object angular speed (rad/s).
+    pub fn object_angular_speed(&self) -> f64 {
+        self.world.bodies[self.object_body()].angvel().length() as f64
+    }
+
+    /// A sphere (centre, radius, m) holding the object: about the centre of its pieces' world bounding box.
+    /// Panics without an object.
+    pub fn object_bounding_sphere(&self) -> (Point3<f64>, f64) {
+        let (_, pieces) = self.object.as_ref().expect("the object is placed");
+        let mut aabb: Option<rapier3d::parry::bounding_volume::Aabb> = None;
+        for &h in pieces {
+            let c = &self.world.colliders[h];
+            let a = c.shape().compute_aabb(&collider_pose(&self.world, c));
+            aabb = Some(aabb.map_or(a, |b| b.merged(&a)));
+        }
+        let a = aabb.expect("an object has at least one piece");
+        let (centre, half) = (a.center(), a.half_extents());
+        (
+            Point3::new(centre.x as f64, centre.y as f64, centre.z as f64),
+            half.length() as f64,
+        )
+    }
+
+    /// Whether no hand link comes within `margin` of the object along `path`: each link's bounding sphere
+    /// moves on straight segments from its present position through its position in every entry of `path`
+    /// (link-frame origins per link, [`SceneTemplate::link_origins`]). Without an object: true.
+    pub fn out_of_reach(&self, path: &[Vec<Point3<f64>>], margin: f64) -> bool {
+        if self.object.is_none() {
+            return true;
+        }
+        let (centre, r_obj) = self.object_bounding_sphere();
+        for (l, lt) in self.template.links.iter().enumerate() {
+            if lt.colliders.is_empty() {
+                continue;
+            }
+            let clearance = lt.radius + r_obj + margin;
+            let mut a = Point3::from(self.link_pose(l).translation.vector);
+            if (a - centre).norm() <= clearance {
+                return false;
+            }
+            for origins in path {
+                let b = origins[l];
+                if segment_distance(&centre, &a, &b) <= clearance {
+                    return false;
+                }
+                a = b;
+            }
+        }
+        true
+    }
+
     fn object_body(&self) -> RigidBodyHandle {
         self.object.as_ref().expect("the object is placed").0
     }
@@ -738,13 +836,15 @@ impl<'t> Scene<'t> {
         let mut best = max as f32;
         for &oc in obj_colliders {
             let o = &self.world.colliders[oc];
-            let oa = o.compute_aabb().loosened(best);
+            let op = collider_pose(&self.world, o);
+            let oa = o.shape().compute_aabb(&op).loosened(best);
             for &hc in &self.hand_colliders {
                 let h = &self.world.colliders[hc];
-                if !h.compute_aabb().intersects(&oa) {
+                let hp = collider_pose(&self.world, h);
+                if !h.shape().compute_aabb(&hp).intersects(&oa) {
                     continue;
                 }
-                if let Ok(d) = query::distance(o.position(), o.shape(), h.position(), h.shape()) {
+                if let Ok(d) = query::distance(&op, o.shape(), &hp, h.shape()) {
                     best = best.min(d.distance);
                 }
             }
@@ -795,6 +895,7 @@ pub struct SceneSnapshot {
     world: PhysicsWorld,
     links: Vec<RigidBodyHandle>,
     hand_colliders: Vec<ColliderHandle>,
+    fixed_colliders: Vec<ColliderHandle>,
     multibody: MultibodyIndex,
     mb_links: Vec<usize>,
     dofs: [usize; NUM_JOINTS],
@@ -828,6 +929,7 @@ impl<'t> Scene<'t> {
             world: clone_world(&self.world),
             links: self.links.clone(),
             hand_colliders: self.hand_colliders.clone(),
+            fixed_colliders: self.fixed_colliders.clone(),
             multibody: self.multibody,
             mb_links: self.mb_links.clone(),
             dofs: self.dofs,
@@ -844,13 +946,27 @@ impl<'t> Scene<'t> {
             world: clone_world(&s.world),
             links: s.links.clone(),
             hand_colliders: s.hand_colliders.clone(),
+            fixed_colliders: s.fixed_colliders.clone(),
             multibody: s.multibody,
             mb_links: s.mb_links.clone(),
             dofs: s.dofs,
             object: s.object.clone(),
             friction: s.friction.clone(),
+            projection: SurfaceProjection::of(&template.config),
         }
     }
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+fn segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    let t = if len2 > 0.0 {
+        ((p - a).dot(&ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + ab * t)).norm()
 }
 
 /// A speed over its divergence limit; NaN counts as over (a non-finite state has diverged).

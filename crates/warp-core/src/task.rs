@@ -344,6 +344,26 @@ pub struct ContactConfig {
     /// force; 0 = off. MuJoCo's soft friction behaves so (isaac-physx.md §5 (b), lead H1). Exclusive with
     /// [`Self::friction_anchors`] (an anchor would pull the creep back).
     pub friction_creep: f64,
+    /// Patch reduction on hand–object manifolds ([`crate::friction`]): at most this many solver contacts
+    /// each, the farthest apart (0: rapier's, up to 4 per manifold). PhysX's friction patch has ≤ 2 anchors
+    /// (isaac-physx.md §2, lead H4); a contact removed here carries neither friction nor normal force.
+    pub patch_contacts: usize,
+    /// Below this spread, m, a reduced manifold keeps one contact (PhysX: one anchor within its 2.5 cm
+    /// `correlation_distance`, §1), which resists no twist about the normal.
+    pub patch_merge_distance: f64,
+    /// Hard object contacts ([`crate::projection`]): after each step the hand (on its joint coordinates)
+    /// and the object are projected out of each other, and the object out of the table and the ground, to
+    /// `projection_slop`, weighted by their inverse masses, so driven fingers stall at the surface as
+    /// PhysX's hard contacts make them (isaac-physx.md §3, §5 (c)) instead of sinking into rapier's soft,
+    /// mass-scaled contacts.
+    pub surface_projection: bool,
+    /// Penetration the projection leaves, m (keeps rapier's contact, and its friction, alive).
+    pub projection_slop: f64,
+    /// Gauss–Seidel sweeps of the projection.
+    pub projection_iterations: usize,
+    /// The projection also changes the velocities by its displacement over the step (position-based
+    /// dynamics' velocity update): the approach that made the penetration is removed with it.
+    pub projection_velocity: bool,
 }
 
 /// Rapier's friction model (`FrictionModel`).
@@ -371,6 +391,12 @@ impl Default for ContactConfig {
             anchor_break_distance: 0.025,
             anchor_slip_ratio: 0.99,
             friction_creep: 0.0,
+            patch_contacts: 0,
+            patch_merge_distance: 0.0,
+            surface_projection: false,
+            projection_slop: 0.0005,
+            projection_iterations: 64,
+            projection_velocity: false,
         }
     }
 }
@@ -487,29 +513,36 @@ impl Default for Quirks {
     }
 }
 
-/// The optional early termination of an episode once its outcome is decided (ours; off by default,
-/// `rollout(..., early_stop=True)`).
+/// The early termination of an episode once its outcome is decided (ours; `rollout(..., early_stop=True)`).
 ///
-/// Rule: stop after the control step at which the object **was grasped and has been dropped**: its
-/// maximum lift so far is at least `grasped_lift`, it is now below the held threshold, at rest (speed below
-/// `rest_speed`) and out of touch with the hand, and this has held for `quiet_steps` consecutive control
-/// steps. An open-loop plan does not re-grasp (reach ‖ track ‖ settle, `method.md` §3), so `held` stays
-/// false and the latch unchanged (it could only clear by the object leaving the 1.5 m box, which a resting
-/// object does not) unless the rest of the plan brings the hand back onto the object: not a proof, which is
-/// why it is off by default (`tests/test_warmup_reuse.py` compares it with full-length episodes).
+/// Rule: stop after the control step at which the object lies **at rest out of the hand's reach for the
+/// rest of the plan**: its speed is below `rest_speed` and its angular speed below `rest_angular_speed`,
+/// and along the rest of the plan (the links' present positions, then their positions under every
+/// remaining frame's targets, joined by straight segments) no hand link's bounding sphere comes within
+/// `reach_margin` of the object's bounding sphere; this has held for `quiet_steps` consecutive control
+/// steps. Nothing else moves in the scene, so the object stays where it lies: the success latch keeps its
+/// value (it could only change by the object moving), and `held` is false (the object does not touch the
+/// hand). `reach_margin` covers how far the links may stray from their targets' positions (tracking lag
+/// and the path between two frames); `tests/engine_batch.rs` compares the rule with full-length episodes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EarlyStop {
-    pub grasped_lift: f64,
+    /// Speed below which the object is at rest, m/s.
     pub rest_speed: f64,
+    /// Angular speed below which the object is at rest, rad/s.
+    pub rest_angular_speed: f64,
+    /// Clearance kept between the object's and every link's bounding sphere along the rest of the plan, m.
+    pub reach_margin: f64,
+    /// Consecutive control steps the rule must hold.
     pub quiet_steps: usize,
 }
 
 impl Default for EarlyStop {
     fn default() -> Self {
         EarlyStop {
-            grasped_lift: 0.02,
             rest_speed: 0.01,
+            rest_angular_speed: 0.1,
+            reach_margin: 0.03,
             quiet_steps: 3,
         }
     }
@@ -742,6 +775,9 @@ impl TaskConfig {
                 "cannot be combined with contact.friction_anchors (an anchor pulls the creep back)",
             ));
         }
+        non_negative("config.contact.projection_slop", k.projection_slop)?;
+        non_negative("config.contact.patch_merge_distance", k.patch_merge_distance)?;
+        at_least_one("config.contact.projection_iterations", k.projection_iterations)?;
         at_least_one("config.solver.substeps", self.solver.substeps)?;
         at_least_one("config.solver.pgs_iterations", self.solver.pgs_iterations)?;
         let d = &self.divergence;
@@ -750,8 +786,9 @@ impl TaskConfig {
         positive("config.divergence.max_prismatic_speed", d.max_prismatic_speed)?;
         positive("config.divergence.max_revolute_speed", d.max_revolute_speed)?;
         let e = &self.early_stop;
-        non_negative("config.early_stop.grasped_lift", e.grasped_lift)?;
         non_negative("config.early_stop.rest_speed", e.rest_speed)?;
+        non_negative("config.early_stop.rest_angular_speed", e.rest_angular_speed)?;
+        non_negative("config.early_stop.reach_margin", e.reach_margin)?;
         at_least_one("config.early_stop.quiet_steps", e.quiet_steps)?;
         Ok(())
     }

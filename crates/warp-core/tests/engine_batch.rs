@@ -4,7 +4,7 @@
 mod engine_common;
 
 use engine_common::*;
-use warp_core::rollout::{Engine, Episode, RolloutOptions, Status};
+use warp_core::rollout::{Engine, Episode, EpisodeResult, RolloutOptions, Status};
 
 /// A plan that drives the open palm into the box at the table centre and pushes it (contact-rich),
 /// `offset` shifting the approach sideways so episodes differ.
@@ -211,48 +211,86 @@ fn traces_start_with_the_observation_and_follow_the_plan() {
     assert_eq!(stacked.obj_pose[46 * 7..46 * 7 + 7], r[3].obj_pose0);
 }
 
-#[test]
-fn early_stop_ends_episodes_whose_outcome_is_decided() {
-    // With the rule's lift threshold at 0 every resting, untouched object counts as "dropped", so a
-    // hand parked away from the box stops after `quiet_steps` control steps; the outcome is the one the
-    // full rollout reports.
-    let mut e = engine(r#"{"early_stop": {"grasped_lift": 0.0, "rest_speed": 0.05, "quiet_steps": 3}}"#);
-    let id = register_box(&mut e, "box", [0.03, 0.03, 0.03]);
-    let parked = parked_command();
-    let ep = episode(id, parked, vec![parked; 30]);
-    let stopped = e
-        .rollout(
-            std::slice::from_ref(&ep),
-            &RolloutOptions {
-                early_stop: true,
-                ..Default::default()
-            },
-        )
+fn early_and_full(e: &Engine, ep: &Episode) -> (EpisodeResult, EpisodeResult) {
+    let opts = RolloutOptions {
+        early_stop: true,
+        ..Default::default()
+    };
+    let stopped = e.rollout(std::slice::from_ref(ep), &opts).unwrap().pop().unwrap();
+    let full = e
+        .rollout(std::slice::from_ref(ep), &RolloutOptions::default())
         .unwrap()
         .pop()
         .unwrap();
-    let full = e.rollout(&[ep], &RolloutOptions::default()).unwrap().pop().unwrap();
-    let c = e.config();
-    assert_eq!(stopped.steps as usize, c.episode_steps(3));
-    assert_eq!(full.steps as usize, c.episode_steps(30));
-    assert_eq!((stopped.success, stopped.held), (full.success, full.held));
-    assert!((stopped.final_obj_pos[2] - full.final_obj_pos[2]).abs() < 1e-4);
-    // With the default rule (the object must first have been lifted 2 cm) nothing stops.
+    (stopped, full)
+}
+
+#[test]
+fn early_stop_ends_episodes_whose_object_rests_out_of_reach() {
+    // The hand stays parked 25 cm from the resting box: decided from the first control step on, so the
+    // episode stops after `quiet_steps` of them, with the full rollout's outcome.
     let mut e = engine("{}");
     let id = register_box(&mut e, "box", [0.03, 0.03, 0.03]);
-    let ep = episode(id, parked, vec![parked; 30]);
-    let r = e
-        .rollout(
-            &[ep],
-            &RolloutOptions {
-                early_stop: true,
-                ..Default::default()
-            },
-        )
-        .unwrap()
-        .pop()
-        .unwrap();
-    assert_eq!(r.steps as usize, c.episode_steps(30));
+    let parked = parked_command();
+    let (stopped, full) = early_and_full(&e, &episode(id, parked, vec![parked; 30]));
+    let c = e.config();
+    assert_eq!(stopped.steps as usize, c.episode_steps(c.early_stop.quiet_steps));
+    assert_eq!(full.steps as usize, c.episode_steps(30));
+    assert_eq!(
+        (stopped.success, stopped.held, stopped.status),
+        (full.success, full.held, full.status)
+    );
+    assert!((stopped.final_obj_pos[2] - full.final_obj_pos[2]).abs() < 1e-4);
+}
+
+#[test]
+fn early_stop_waits_while_the_rest_of_the_plan_reaches_the_object() {
+    // Parked for 10 frames, then the wrist sweeps onto the box: the object rests out of touch at first, but
+    // the plan's path comes back to it, so nothing stops before the sweep; after it the hand parks beside
+    // the box and the outcome is the full rollout's.
+    let mut e = engine("{}");
+    let id = register_box(&mut e, "box", [0.03, 0.03, 0.03]);
+    let parked = parked_command();
+    let mut plan = vec![parked; 10];
+    for k in 1..=15 {
+        let mut f = parked;
+        f[1] = 0.25 * (1.0 - k as f64 / 15.0);
+        f[2] = 0.15 - 0.1 * k as f64 / 15.0;
+        plan.push(f);
+    }
+    plan.extend(vec![*plan.last().unwrap(); 10]);
+    let ep = episode(id, parked, plan.clone());
+    let (stopped, full) = early_and_full(&e, &ep);
+    let c = e.config();
+    assert!(
+        stopped.steps as usize > c.episode_steps(25),
+        "stopped at step {}",
+        stopped.steps
+    );
+    assert_eq!(
+        (stopped.success, stopped.held, stopped.status),
+        (full.success, full.held, full.status)
+    );
+    // Contact-rich pushes from several offsets: whatever stops early ends as the full rollout does.
+    let batch: Vec<Episode> = (0..6)
+        .map(|i| {
+            let (start, plan) = push_plan(-0.05 + 0.02 * i as f64);
+            episode(id, start, plan)
+        })
+        .collect();
+    let opts = RolloutOptions {
+        early_stop: true,
+        ..Default::default()
+    };
+    let stopped = e.rollout(&batch, &opts).unwrap();
+    let full = e.rollout(&batch, &RolloutOptions::default()).unwrap();
+    for (s, f) in stopped.iter().zip(&full) {
+        assert_eq!((s.success, s.held, s.status), (f.success, f.held, f.status));
+        assert!(s.steps <= f.steps);
+    }
+    // The same sweep cut off before it reaches the box is decided at once.
+    let (cut, _) = early_and_full(&e, &episode(id, parked, plan[..10].to_vec()));
+    assert_eq!(cut.steps as usize, c.episode_steps(c.early_stop.quiet_steps));
 }
 
 #[cfg(target_os = "linux")]

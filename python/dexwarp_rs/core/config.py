@@ -263,11 +263,10 @@ class TrainConfig:
     # the fastest here (docs/performance.md). The update's float summation order depends on it, so runs are
     # bitwise reproducible for a given value only.
     torch_threads: int = 1
-    # Stop an episode once the object was lifted, dropped and lies still out of the hand's reach for 3
-    # control steps (TaskConfig.early_stop, rollout.rs). Not provably outcome-preserving (an open-loop plan
-    # could bring the hand back), so off by default; on the built-in assets success and held were identical
-    # (tests/test_warmup_reuse.py).
-    early_stop: bool = False
+    # Stop an episode once its object rests out of the hand's reach for the rest of the plan
+    # (TaskConfig.early_stop, rollout.rs): nothing can move it again, so success and held are those of the
+    # full episode (crates/warp-core/tests/engine_batch.rs, tests/test_warmup_reuse.py).
+    early_stop: bool = True
     checkpoint_every: int = 10  # iterations; the last iteration is always checkpointed
 
     def validate(self) -> None:
