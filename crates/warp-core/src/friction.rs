@@ -1,7 +1,7 @@
 //! Hand–object friction beyond rapier's own, built on its `PhysicsHooks::modify_solver_contacts`: the
 //! one per-contact friction input a hook can set is the contact's tangent velocity (rapier's conveyor-belt
 //! term: body 1's surface moves tangentially at that velocity, and friction carries body 2 with it).
-//! Two uses, each a `contact` option:
+//! Three uses, each a `contact` option:
 //!
 //! - **Persistent anchors** (`friction_anchors`): PhysX's sticking patch friction (isaac-physx.md §2
 //!   "Persistence").
@@ -9,6 +9,10 @@
 //!   R × its friction force, as MuJoCo's soft friction does (isaac-physx.md §5 (b), lead H1: grasps that
 //!   need large friction forces yield). The force is the contact's friction impulse of the last step over
 //!   the step (one step of lag).
+//! - **Patch reduction** (`patch_contacts`, `patch_merge_distance`): at most N solver contacts per
+//!   manifold, the farthest apart, one when they lie within the merge distance, as a PhysX friction patch
+//!   keeps ≤ 2 anchors (isaac-physx.md §2, lead H4). Rapier cannot separate a contact's friction from its
+//!   normal row, so a removed contact carries neither.
 //!
 //! ## Anchors
 //!

@@ -364,7 +364,8 @@ pub struct Scene<'t> {
     /// Generalized-coordinate index of each joint (Isaac order).
     dofs: [usize; NUM_JOINTS],
     object: Option<(RigidBodyHandle, Vec<ColliderHandle>)>,
-    /// The hand–object friction hook ([`crate::friction`]), when `contact.friction_anchors` or `friction_creep` is on.
+    /// The hand–object friction hook ([`crate::friction`]), when `contact.friction_anchors`, `friction_creep` or
+    /// `patch_contacts` is on.
     friction: Option<HandObjectFriction>,
     /// The hard-contact pass ([`crate::projection`]), when `contact.surface_projection` is on.
     projection: Option<SurfaceProjection>,
