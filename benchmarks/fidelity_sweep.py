@@ -22,6 +22,7 @@ from collections import Counter
 import numpy as np
 
 from dexwarp_rs.core import engine, paths
+from dexwarp_rs.core.jsonfile import write_json
 from dexwarp_rs.data import graspm3, objects
 from dexwarp_rs.fidelity import grasp_stats, replay
 
@@ -105,8 +106,7 @@ def main() -> None:
             }
         )
         if args.json_path:
-            with open(args.json_path, "w") as f:
-                json.dump(rows, f, indent=1)
+            write_json(rows, args.json_path, indent=1)
         reasons = Counter(r.split(":")[0] for r, s in zip(res["status_reason"], res["status"]) if s != 0)
         if reasons:
             print("  diverged because: " + "; ".join(f"{n}× {r}" for r, n in reasons.most_common(3)), flush=True)

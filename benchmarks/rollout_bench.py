@@ -172,8 +172,9 @@ def main(argv: list[str] | None = None) -> int:
             "ratio_per_core": {k: round(sps_dw / v["steps_per_second_per_core"], 3) for k, v in mj_report.items()},
             "ratio_per_core_vs_faster_mujoco": round(sps_dw / max(sps_mj.values()), 3),
         }
-        with open(args.json, "w") as fh:
-            fh.write(json.dumps(report, indent=2) + "\n")
+        from dexwarp_rs.core.jsonfile import write_json
+
+        write_json(report, args.json)
     return 0
 
 

@@ -159,8 +159,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     text = json.dumps(result, indent=2)
     if args.json:
-        with open(args.json, "w") as fh:
-            fh.write(text + "\n")
+        from dexwarp_rs.core.jsonfile import write_json
+
+        write_json(result, args.json)
     print(text)
     print()
     ref_name = args.variants[0]

@@ -207,20 +207,23 @@ def _check_chart(png: Path, report: dict) -> None:
     names = list(report["per_object"])
     assert [t.get_text() for t in ax.get_yticklabels()] == names
     groups = ax.containers  # one BarContainer per (track, policy) series, one bar per object in each
-    tracks = [t for t in ("easy", "hard") if t in report]
-    assert len(groups) == 2 * len(tracks) and all(len(g) == len(names) for g in groups)
+    series = [(f"{t}: policy", (t,)) for t in ("easy", "hard") if t in report]
+    series += [
+        (f"{t}: no-warp baseline", ("no_warp_baseline", t)) for t in ("easy", "hard") if t in report["no_warp_baseline"]
+    ]
+    assert sorted(g.get_label() for g in groups) == sorted(label for label, _ in series)
+    assert all(len(g) == len(names) for g in groups)
     for i in range(len(names)):  # object i's bars sit together around y = i, apart from the other groups
         centres = [g[i].get_y() + g[i].get_height() / 2 for g in groups]
         assert max(abs(c - i) for c in centres) < 0.5
     labels = [g.get_label() for g in groups]
-    for track in tracks:
-        policy = groups[labels.index(f"{track}: policy")]
-        baseline = groups[labels.index(f"{track}: no-warp baseline")]
+    for label, keys in series:
+        bars = groups[labels.index(label)]
         for i, name in enumerate(names):
-            assert policy[i].get_width() == pytest.approx(report["per_object"][name][track]["success_rate"])
-            assert baseline[i].get_width() == pytest.approx(
-                report["per_object"][name]["no_warp_baseline"][track]["success_rate"]
-            )
+            rates = report["per_object"][name]
+            for k in keys:
+                rates = rates[k]
+            assert bars[i].get_width() == pytest.approx(rates["success_rate"])
 
 
 def test_success_chart_rejects_a_report_without_objects():
@@ -255,6 +258,55 @@ def _eval(path, out: Path, *extra: str) -> dict:
     )
     assert args.func(args) == 0
     return json.loads((out / "eval.json").read_text())
+
+
+def test_baseline_only_is_the_full_reports_baseline_in_any_profile(checkpoint, tmp_path):
+    """--baseline-only rolls out the no-warp replay alone: the same rates as the full report's baseline, no
+    policy track; --profile moves it to another physics, exactly as the library's evaluate(None, ...) there."""
+    from dexwarp_rs.core import engine as engine_mod
+
+    ckpt, path = checkpoint
+    full = _eval(path, tmp_path / "full")
+    base = _eval(path, tmp_path / "base", "--baseline-only")
+    assert base["no_warp_baseline"] == full["no_warp_baseline"] and "easy" not in base
+    assert base["baseline_only"] is True and full["baseline_only"] is False
+    assert base["profile"] == full["profile"] == ckpt["profile"]
+    assert all("easy" not in obj for obj in base["per_object"].values())
+    rows = list(csv.DictReader((tmp_path / "base" / "per_object.csv").open()))
+    assert len(rows) == 3 and {r["policy"] for r in rows} == {"no_warp"}
+    _check_chart(tmp_path / "base" / "per_object.png", base)
+
+    other = next(p for p in engine_mod.PROFILES if p != ckpt["profile"])
+    moved = _eval(path, tmp_path / "moved", "--baseline-only", "--profile", other)
+    assert moved["profile"] == other
+    _, embed, demo, data, _, _, split = _setup(ckpt)
+    engine, _ = engine_mod.make_engine(str(recorded_file(ckpt["hand_path"])), {"profile": other})
+    ids = dict(zip(data.objects.names, data.objects.register(engine)))
+    direct = evaluate(
+        None, embed, demo, data, engine, ids, EvalConfig(max_trajectories=1), ("easy",), split, progress=False
+    )
+    assert moved["no_warp_baseline"] == direct["no_warp_baseline"]
+    with pytest.raises(ValueError, match="nothing to roll out"):
+        evaluate(None, embed, demo, data, engine, ids, EvalConfig(max_trajectories=1), baseline=False, progress=False)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (("--profile", "challenge"), "only with --baseline-only"),
+        (("--baseline-only", "--no-baseline", "--out", "x"), "exclude each other"),
+        (("--baseline-only",), "needs --out"),
+    ],
+)
+def test_cli_rejects_contradictory_baseline_options(checkpoint, extra, message):
+    from dexwarp_rs.learn import evaluate as evaluate_mod
+
+    _, path = checkpoint
+    parser = argparse.ArgumentParser()
+    evaluate_mod.register(parser.add_subparsers())
+    args = parser.parse_args(["eval", "--checkpoint", path, "--quiet", *extra])
+    with pytest.raises(ValueError, match=message):
+        args.func(args)
 
 
 def test_report_is_portable(checkpoint, tmp_path, monkeypatch):

@@ -41,6 +41,7 @@ def default_task_config(profile: str = "physical") -> dict[str, Any]: ...
 NUM_COMMANDS: int  # 12: the command / warp-action size
 NUM_WRIST_COMMANDS: int  # 6: x, y, z, roll, pitch, yaw lead the command
 NUM_JOINTS: int  # 17: the hand's DOFs in Isaac order
+PROFILES: list[str]  # the physics profiles a TaskConfig's "profile" names (warp_core::task::Profile)
 
 class Engine:
     def __init__(self, hand_urdf: str, config_json: str = "{}", warmup_cache: int = 512) -> None: ...

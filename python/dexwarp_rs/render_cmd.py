@@ -17,6 +17,8 @@ import importlib
 import math
 from pathlib import Path
 
+from .core.engine import PROFILES
+from .core.jsonfile import write_json
 from .data import shapes
 from .fidelity import render
 from .fidelity.crosscheck import make_scenario
@@ -51,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--episode", type=int, default=0, help="trajectory / episode index of that object (default 0)")
     p.add_argument(
         "--profile",
-        choices=("physical", "challenge"),
+        choices=PROFILES,
         help="physics profile (default physical; with --checkpoint, the checkpoint's)",
     )
     p.add_argument("--mass", type=float, help="object mass in kg (default: the config's)")
@@ -129,5 +131,5 @@ def main(args: argparse.Namespace) -> int:
         + render.drawn_with(row, args.out)
     )
     if args.json:
-        render.write_json({"source": scenario.source, "out": args.out, **row}, args.json)
+        write_json({"source": scenario.source, "out": args.out, **row}, args.json)
     return 0

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .core import paths
+from .core.jsonfile import write_json
 from .data.episodes import default_sources, episode_files, load_training_data, observe, replay
 from .fidelity import render
 from .fidelity.crosscheck import default_graspm3
@@ -90,7 +91,7 @@ def main(args: argparse.Namespace, size: tuple[int, int]) -> int:
         + f"; {render.drawn_with(drawn, args.out)}"
     )
     if args.json:
-        render.write_json(
+        write_json(
             {
                 "checkpoint": paths.portable(trained.path),
                 "iteration": int(trained.checkpoint["iteration"]),

@@ -593,6 +593,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("NUM_COMMANDS", NUM_COMMANDS)?;
     m.add("NUM_WRIST_COMMANDS", NUM_WRIST_COMMANDS)?;
     m.add("NUM_JOINTS", NUM_JOINTS)?;
+    m.add("PROFILES", Profile::ALL.map(Profile::name).to_vec())?;
     m.add_class::<PyEngine>()?;
     m.add_function(wrap_pyfunction!(default_task_config, m)?)?;
     Ok(())

@@ -52,6 +52,19 @@ pub enum Profile {
     Challenge,
 }
 
+impl Profile {
+    /// Every profile, in the order the tools list them.
+    pub const ALL: [Profile; 2] = [Profile::Physical, Profile::Challenge];
+
+    /// The name a config's `"profile"` gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::Physical => "physical",
+            Profile::Challenge => "challenge",
+        }
+    }
+}
+
 /// Time stepping and the reset protocol (§1, §6, §12.4–5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -809,6 +822,18 @@ impl TaskConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn profile_names_round_trip_through_the_config() {
+        for p in Profile::ALL {
+            let c = TaskConfig::from_json(&format!(r#"{{"profile": "{}"}}"#, p.name())).unwrap();
+            assert_eq!(c.profile, p);
+            assert_eq!(
+                serde_json::to_value(p).unwrap(),
+                serde_json::Value::String(p.name().into())
+            );
+        }
+    }
 
     #[test]
     fn friction_combine_rules_match_their_definitions() {

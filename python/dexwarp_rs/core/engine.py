@@ -8,10 +8,11 @@
 * ``rollout_chunks`` runs a batch in chunks so memory stays bounded whatever the episode count, with a progress
   bar, and concatenates the results.
 * The constants and defaults that cross the Rust/Python boundary, named once here from the engine:
-  ``COMMAND_DIM`` / ``WRIST_COMMANDS`` / ``NUM_JOINTS`` (``_native.NUM_COMMANDS`` ...), ``command_limits`` /
-  ``finger_limits`` (the joint limits of the commands, from ``describe_hand()``), ``easy_physics`` (the
-  easy-track and training mass and friction: ``task_config()["object"]``), ``read_task_config`` (a JSON file
-  of TaskConfig overrides, as ``dexwarp replay --config`` / ``dexwarp train --task-config`` take).
+  ``COMMAND_DIM`` / ``WRIST_COMMANDS`` / ``NUM_JOINTS`` (``_native.NUM_COMMANDS`` ...), ``PROFILES``,
+  ``command_limits`` / ``finger_limits`` (the joint limits of the commands, from ``describe_hand()``),
+  ``easy_physics`` (the easy-track and training mass and friction: ``task_config()["object"]``),
+  ``read_task_config`` (a JSON file of TaskConfig overrides, as ``dexwarp replay --config`` / ``dexwarp train
+  --task-config`` take).
 
 Result keys, value conventions (NaN for what a diverged episode could not measure, NaN rows padding traces) and
 the episode protocol are the engine's: docs/architecture.md "Engine" and ``crates/warp-core/src/rollout.rs``.
@@ -36,6 +37,7 @@ from . import paths
 COMMAND_DIM: int = _native.NUM_COMMANDS  # 12: [x, y, z, roll, pitch, yaw, 6 finger targets]
 WRIST_COMMANDS: int = _native.NUM_WRIST_COMMANDS  # 6: the virtual wrist joints lead the command
 NUM_JOINTS: int = _native.NUM_JOINTS  # 17: the hand's DOFs in Isaac order
+PROFILES: tuple[str, ...] = tuple(_native.PROFILES)  # ("physical", "challenge"): warp_core::task::Profile
 DEFAULT_CHUNK = 256  # episodes per native call: large enough to keep every core busy, small enough for memory
 
 # What makes a run's engine: `make_engine` or a stand-in with its signature, (hand, config) → (engine, hand label).

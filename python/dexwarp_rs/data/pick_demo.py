@@ -83,7 +83,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--meshdata", help="GraspM3 meshdata folder (with --trajectories)")
     p.add_argument("--objects", nargs="*", help="object names to draw candidates from (default: a bottle)")
     p.add_argument("--max-candidates", type=int, default=256)
-    p.add_argument("--profile", default="physical", choices=("physical", "challenge"))
+    p.add_argument("--profile", default="physical", choices=engine_mod.PROFILES)
     p.add_argument(
         "--out",
         default=None,

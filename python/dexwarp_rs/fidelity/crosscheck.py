@@ -29,6 +29,7 @@ import numpy as np
 from .. import _native
 from ..core import engine as engine_mod
 from ..core import paths
+from ..core.jsonfile import write_json
 from ..data import graspm3, objects, scripted, shapes
 from ..data.objects import ObjectSet
 from . import replay
@@ -508,7 +509,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--trajectories", help="GraspM3 trajectories folder (with --meshdata)")
     p.add_argument("--objects", help="comma-separated object names (default: all)")
     p.add_argument("--max-episodes", type=int, default=8, help="episodes in total (default: 8)")
-    p.add_argument("--profile", choices=("physical", "challenge"), default="physical", help="physics profile")
+    p.add_argument("--profile", choices=engine_mod.PROFILES, default="physical", help="physics profile")
     p.add_argument(
         "--config", help='JSON overrides of the task config, e.g. \'{"contact": {"natural_frequency": 300}}\''
     )
@@ -569,8 +570,5 @@ def main(args: argparse.Namespace) -> int:
         print(f"MuJoCo cache {c['folder']}: {c['reused']} episodes reused, {c['run']} run")
     print(format_report(report))
     if args.json:
-        out = Path(args.json)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(report, indent=2, default=float) + "\n")
-        print(f"report written to {out}")
+        print(f"report written to {write_json(report, args.json)}")
     return 0

@@ -572,32 +572,6 @@ def outcome_text(row: dict[str, Any]) -> str:
     return f"success={bool(row['success'])} held={bool(row['held'])}"
 
 
-def jsonable(value: Any) -> Any:
-    """``value`` (an episode row, numpy arrays and scalars in it) as plain JSON types."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def write_json(obj: Any, path: str | os.PathLike[str]) -> None:
-    """``jsonable(obj)`` written to ``path`` (atomically)."""
-    import json
-
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(json.dumps(jsonable(obj), indent=2) + "\n")
-    os.replace(tmp, out)
-
-
 def drawn_with(drawn: dict[str, Any], out: str | os.PathLike[str]) -> str:
     """ "N frames drawn with BACKEND (MUJOCO_GL=…) → OUT" of a ``draw_rollout`` / ``render_episode`` result."""
     gl = f" (MUJOCO_GL={drawn['gl_platform']})" if drawn["gl_platform"] else ""

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..core import engine as engine_mod
 from ..core import paths
+from ..core.jsonfile import write_json
 from ..data import graspm3, objects
 from . import grasp_stats
 
@@ -487,7 +488,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--objects", nargs="*", help="object names (default: all in --trajectories)")
     p.add_argument("--labels", help="isaac_replay_labels.json, for agreement with Isaac Gym")
     p.add_argument("--traces", help="isaac_success_traces.json, for height-trace fidelity on Isaac's successes")
-    p.add_argument("--profile", default="challenge", choices=("physical", "challenge"))
+    p.add_argument("--profile", default="challenge", choices=engine_mod.PROFILES)
     p.add_argument("--config", help="JSON file of task-config overrides")
     p.add_argument("--max-per-object", type=int, default=None)
     p.add_argument(
@@ -702,7 +703,7 @@ def run(args: argparse.Namespace) -> int:
         report["states_file"] = args.save_states
     print_report(report)
     if args.json_path:
-        Path(args.json_path).write_text(json.dumps(report, indent=1))
+        write_json(report, args.json_path, indent=1)
     return 0
 
 

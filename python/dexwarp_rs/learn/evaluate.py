@@ -13,6 +13,10 @@ Each chunk is observed once (reset + warm-up) and rolled out twice: with the pol
 zero action, the no-warp replay of the demo, which is the baseline in the same report. Objects are
 labelled train / held_out from the checkpoint's recorded split (anything else: "unseen").
 
+`--baseline-only` rolls out the no-warp replay alone: how hard the objects are for the checkpoint's demo
+before any policy acts, also in another physics (`--profile`, which a policy is never evaluated in: it runs
+in the profile it was trained in). Its report has "no_warp_baseline" and no policy tracks.
+
 Objects: the built-in ones (or `--meshdata`/`--trajectories`), or mesh files (`--mesh`, or `meshes` of the
 `[evaluate]` table of the checkpoint's or `--config`'s run config): each normalised, decomposed (cached) and
 given episodes as the built-in shapes are (`shapes.mesh_objects`); with meshes, only they are evaluated unless
@@ -26,7 +30,8 @@ Outputs: eval.json, per_object.csv and per_object.png (success per object, one b
      "no_warp_baseline": {"easy": {...}, "hard": {...}},
      "per_object": {name: {"split", "trajectories", "easy": {...}, "hard": {...}, "no_warp_baseline": {...}}},
      "easy_physics": {"mass", "friction"},
-     "checkpoint", "iteration", "data", "encoder", "demo", "hand", "task_config", "evaluate"}
+     "checkpoint", "iteration", "data", "encoder", "demo", "hand", "profile", "task_config", "evaluate",
+     "baseline_only"}
 "checkpoint" and "data" are `paths.portable` references (reports are committed and read elsewhere).
 """
 
@@ -35,7 +40,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import json
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -48,7 +52,8 @@ import torch
 from .. import _native
 from ..core import engine as engine_mod
 from ..core import paths
-from ..core.config import EvalConfig, RunConfig, load_config
+from ..core.config import ACTION_DIM, EvalConfig, RunConfig, load_config
+from ..core.jsonfile import write_json
 from ..data import shapes
 from ..data.demo import Demo
 from ..data.episodes import Observed, TrainingData, load_training_data, observe, replay
@@ -112,9 +117,9 @@ class TrainedPolicy:
     def profile(self) -> str:
         return self.checkpoint.get("profile") or "physical"
 
-    def make_engine(self) -> tuple[_native.Engine, str]:
-        """(engine, hand label): the checkpoint's profile with `task_config` over it."""
-        return engine_mod.make_engine(self.hand, {"profile": self.profile, **self.task_config})
+    def make_engine(self, profile: str | None = None) -> tuple[_native.Engine, str]:
+        """(engine, hand label): the checkpoint's profile (or `profile`) with `task_config` over it."""
+        return engine_mod.make_engine(self.hand, {"profile": profile or self.profile, **self.task_config})
 
 
 def load_policy(
@@ -196,7 +201,7 @@ def summarise(
 
 
 def evaluate(
-    policy: WarpPolicy,
+    policy: WarpPolicy | None,
     embed: EmbeddingCache,
     demo: Demo,
     data: TrainingData,
@@ -208,7 +213,8 @@ def evaluate(
     baseline: bool = True,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Run the evaluation; returns the report dict (see the module docstring) without file metadata."""
+    """Run the evaluation; returns the report dict (see the module docstring) without file metadata.
+    `policy=None`: the no-warp baseline only (`baseline` must be true)."""
     from tqdm import tqdm
 
     cfg.validate()
@@ -221,7 +227,10 @@ def evaluate(
         episodes += [(name, t) for t in range(count)]
     if not episodes:
         raise ValueError("evaluate: no episodes (no objects with trajectories)")
-    policy.eval()
+    if policy is None and not baseline:
+        raise ValueError("evaluate: nothing to roll out (no policy and baseline=False)")
+    if policy is not None:
+        policy.eval()
     easy = engine_mod.easy_physics(engine, cfg.easy_mass, cfg.easy_friction)
     report: dict[str, Any] = {"no_warp_baseline": {}, "easy_physics": {"mass": easy[0], "friction": easy[1]}}
     per_object: dict[str, dict[str, Any]] = {
@@ -232,7 +241,7 @@ def evaluate(
         }
         for name in dict.fromkeys(n for n, _ in episodes)
     }
-    variants = ("policy", "no_warp") if baseline else ("policy",)
+    variants = (("policy",) if policy is not None else ()) + (("no_warp",) if baseline else ())
     for track in tracks:
         mass, friction = track_physics(track, len(episodes), cfg, easy)
         out = {v: {k: np.zeros(len(episodes), dtype=bool) for k in ("success", "held", "diverged")} for v in variants}
@@ -241,9 +250,9 @@ def evaluate(
             sl = slice(start, min(start + cfg.chunk, len(episodes)))
             chunk = episodes[sl]
             observed = observe(engine, data, object_ids, chunk, mass[sl], friction[sl])
-            actions = {"policy": policy_actions(policy, embed, observed)}
-            if baseline:
-                actions["no_warp"] = np.zeros_like(actions["policy"])
+            actions = {"no_warp": np.zeros((len(chunk), ACTION_DIM))}
+            if policy is not None:
+                actions["policy"] = policy_actions(policy, embed, observed)
             for v in variants:
                 res = replay(engine, demo, observed, actions[v])
                 diverged = np.asarray(res["status"]) != 0
@@ -252,10 +261,11 @@ def evaluate(
                 out[v]["diverged"][sl] = diverged
             bar.update(len(chunk))
         bar.close()
-        overall, objs = summarise(episodes, out["policy"], split)
-        report[track] = overall
-        for name, r in objs.items():
-            per_object[name][track] = r
+        if policy is not None:
+            overall, objs = summarise(episodes, out["policy"], split)
+            report[track] = overall
+            for name, r in objs.items():
+                per_object[name][track] = r
         if baseline:
             overall, objs = summarise(episodes, out["no_warp"], split)
             report["no_warp_baseline"][track] = overall
@@ -361,13 +371,6 @@ def write_success_chart(report: dict[str, Any], path: Path) -> None:
     os.replace(tmp, path)
 
 
-def _write_json(obj: Any, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
-    os.replace(tmp, path)
-
-
 # ------------------------------------------------------------------------------------------------
 # CLI
 # ------------------------------------------------------------------------------------------------
@@ -409,11 +412,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--encoder", metavar="PT", help="encoder weights, if moved since training (identity is checked)")
     p.add_argument("--hand", metavar="URDF", help="hand URDF (default: the one the checkpoint was trained with)")
     p.add_argument("--no-baseline", action="store_true", help="skip the no-warp baseline")
+    p.add_argument(
+        "--baseline-only",
+        action="store_true",
+        help="roll out the no-warp replay of the checkpoint's demo alone (no policy; needs --out)",
+    )
+    p.add_argument(
+        "--profile",
+        choices=engine_mod.PROFILES,
+        help="with --baseline-only: the physics profile (default: the checkpoint's)",
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_run_eval)
 
 
 def _run_eval(args: argparse.Namespace) -> int:
+    if args.baseline_only and args.no_baseline:
+        raise ValueError("--baseline-only and --no-baseline exclude each other: nothing would be rolled out")
+    if args.profile and not args.baseline_only:
+        raise ValueError(
+            "--profile: a policy is evaluated in the profile it was trained in; "
+            "another profile only with --baseline-only"
+        )
+    if args.baseline_only and not args.out:
+        raise ValueError("--baseline-only needs --out: the checkpoint's own eval/ folder holds its policy's report")
     trained = load_policy(args.checkpoint, encoder=args.encoder, hand=args.hand, task_config=args.task_config)
     ckpt, cfg, encoder, demo, policy = trained.checkpoint, trained.config, trained.encoder, trained.demo, trained.policy
     base = load_config(args.config).evaluate if args.config else cfg.evaluate
@@ -437,12 +459,13 @@ def _run_eval(args: argparse.Namespace) -> int:
         mesh_up=ecfg.mesh_up,
     )
     task_config = trained.task_config
-    engine, hand_label = trained.make_engine()
+    profile = args.profile or trained.profile
+    engine, hand_label = trained.make_engine(profile)
     object_ids = dict(zip(data.objects.names, data.objects.register(engine)))
     split = {n: "train" for n in ckpt["split"]["train"]} | {n: "held_out" for n in ckpt["split"]["held_out"]}
     tracks = TRACKS if args.track == "both" else (args.track,)
     report = evaluate(
-        policy,
+        None if args.baseline_only else policy,
         EmbeddingCache(encoder, data),
         demo,
         data,
@@ -462,23 +485,23 @@ def _run_eval(args: argparse.Namespace) -> int:
         encoder=ckpt["encoder"]["identity"],
         demo=ckpt["demo"]["identity"],
         hand=paths.portable_label(hand_label),
+        profile=profile,
         task_config=task_config,
         evaluate=dataclasses.asdict(ecfg),
+        baseline_only=bool(args.baseline_only),
     )
     out_dir = Path(args.out) if args.out else trained.path.resolve().parent / "eval"
-    _write_json(report, out_dir / "eval.json")
+    write_json(report, out_dir / "eval.json")
     write_per_object_csv(report, out_dir / "per_object.csv")
     write_success_chart(report, out_dir / "per_object.png")
     if args.json:
-        _write_json(report, Path(args.json))
+        write_json(report, Path(args.json))
     for track in tracks:
-        r = report[track]
-        line = f"{track}: success {r['success_rate']:.3f}, held {r['held_rate']:.3f} over {r['episodes']} episodes"
-        for label, sub in r["by_split"].items():
-            line += f"; {label} {sub['success_rate']:.3f} ({sub['episodes']})"
-        if track in report["no_warp_baseline"]:
-            b = report["no_warp_baseline"][track]
-            line += f" | no-warp baseline: success {b['success_rate']:.3f}, held {b['held_rate']:.3f}"
-        print(line)
+        parts = []
+        for label, r in (("policy", report.get(track)), ("no-warp baseline", report["no_warp_baseline"].get(track))):
+            if r is not None:
+                part = f"{label}: success {r['success_rate']:.3f}, held {r['held_rate']:.3f} over {r['episodes']}"
+                parts.append(part + "".join(f"; {k} {v['success_rate']:.3f}" for k, v in r["by_split"].items()))
+        print(f"{track} ({profile}): " + " | ".join(parts))
     print(f"wrote {out_dir / 'eval.json'}, {out_dir / 'per_object.csv'} and {out_dir / 'per_object.png'}")
     return 0
