@@ -11,9 +11,11 @@
 //! - `challenge`: Isaac Gym's quirks, each a named bool in [`Quirks`] (friction on the first convex piece
 //!   only, the density-1000 inertia kept when the mass is set, the virtual revolute joints limited to ±π).
 //!
-//! A profile chooses the defaults of [`Quirks`]; every one can still be overridden by name. Both profiles
-//! share the rest, including what rapier needs that Isaac does not (finger armature [`FINGER_ARMATURE`],
-//! [`ContactConfig`], [`SolverConfig`]).
+//! A profile chooses the defaults of [`Quirks`]; every one can still be overridden by name. `challenge`
+//! also holds its grasps at the surface ([`SURFACE_CONTACT_FREQUENCY`], [`SURFACE_FINGER_EFFORT`]): the
+//! setting, chosen on half A of the labelled replays, under which rapier predicts Isaac's failures as well
+//! as its successes. Both profiles share the rest, including what rapier needs that Isaac does not (finger
+//! armature [`FINGER_ARMATURE`], the other [`ContactConfig`] fields, [`SolverConfig`]).
 //!
 //! **Overrides** ([`TaskConfig::from_json`]): a JSON object such as
 //! `{"profile": "challenge", "contact": {"natural_frequency": 300}}` is merged over the profile's
@@ -42,6 +44,21 @@ pub const WRIST_ARMATURE: f64 = 0.01;
 /// ([`ContactConfig::friction_in_bias_pass`]) bare links chatter: 16 of 272 labelled GraspM3 replays
 /// (`challenge`, every 3rd, README sweep) diverged with fingers above 2000 rad/s, 2 with this armature.
 pub const FINGER_ARMATURE: f64 = 0.001;
+
+/// Natural frequency (Hz) of every contact in `challenge`, hand–object and object–table (ours; `physical`
+/// keeps [`ContactConfig::default`]'s 120 Hz). Isaac's contacts are rigid (isaac-physx.md §2); rapier's are
+/// springs whose stiffness scales with the effective mass. At 120 Hz the saturated fingers wedge the object
+/// ≈ 1 cm deep and hold whatever the friction; at 2000 Hz rapier's sweeps no longer converge on a squeezed
+/// 20 g body and throw it. 600 Hz with [`SURFACE_FINGER_EFFORT`] holds the fingers 0.8 mm deep and best
+/// predicts Isaac's labels on half A (docs/fidelity.md, "Contacts at the surface").
+pub const SURFACE_CONTACT_FREQUENCY: f64 = 600.0;
+
+/// Finger effort limit (N·m) in `challenge` (ours; Isaac's is 500 N·m, [`Drive::CHALLENGE_FINGER`], kept in
+/// `physical`). Rapier's contacts cannot resist a 500 N·m finger at the surface (4.6 mm deep at 600 Hz, 1.7 mm
+/// at 50 N·m); the squeeze's size barely decides whether a grasp holds while it is far above the object's
+/// weight, its direction and the friction do. 20 N·m is the substitute that keeps the contact at the surface,
+/// so that friction, not the wedge, holds the grasp (docs/fidelity.md).
+pub const SURFACE_FINGER_EFFORT: f64 = 20.0;
 
 /// The two readings of the challenge's physics (module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -613,6 +630,9 @@ fn section<T: DeserializeOwned>(map: &mut Map<String, Value>, key: &str) -> Resu
 impl TaskConfig {
     /// The defaults of `profile`.
     pub fn for_profile(profile: Profile) -> TaskConfig {
+        let surface = profile == Profile::Challenge;
+        let finger_drive = HandOptions::default().finger_drive;
+        let contact = ContactConfig::default();
         TaskConfig {
             profile,
             timing: Timing::default(),
@@ -627,11 +647,24 @@ impl TaskConfig {
                 },
                 finger_drive: Drive {
                     armature: FINGER_ARMATURE,
-                    ..HandOptions::default().finger_drive
+                    max_force: if surface {
+                        SURFACE_FINGER_EFFORT
+                    } else {
+                        finger_drive.max_force
+                    },
+                    ..finger_drive
                 },
                 ..HandOptions::default()
             },
-            contact: ContactConfig::default(),
+            contact: if surface {
+                ContactConfig {
+                    natural_frequency: SURFACE_CONTACT_FREQUENCY,
+                    static_natural_frequency: SURFACE_CONTACT_FREQUENCY,
+                    ..contact
+                }
+            } else {
+                contact
+            },
             solver: SolverConfig::default(),
             divergence: DivergenceConfig::default(),
             quirks: Quirks::of(profile),
@@ -888,12 +921,27 @@ mod tests {
         let physical = TaskConfig::from_json("{}").unwrap();
         assert_eq!(physical.hand_model.finger_drive.armature, FINGER_ARMATURE);
         let challenge = TaskConfig::from_json(r#"{"profile": "challenge"}"#).unwrap();
-        // the drives, the contact model and the solver are the same in both; only the quirks differ
-        assert_eq!(challenge.hand_model, physical.hand_model);
+        // challenge differs in its quirks, its contact stiffness and its finger effort only
+        assert_eq!(challenge.hand_model.finger_drive.armature, FINGER_ARMATURE);
+        assert_eq!(challenge.hand_model.finger_drive.max_force, SURFACE_FINGER_EFFORT);
         assert_eq!(
-            (&challenge.contact, &challenge.solver),
-            (&physical.contact, &physical.solver)
+            physical.hand_model.finger_drive.max_force,
+            Drive::CHALLENGE_FINGER.max_force
         );
+        let surface = HandOptions {
+            finger_drive: Drive {
+                max_force: physical.hand_model.finger_drive.max_force,
+                ..challenge.hand_model.finger_drive
+            },
+            ..challenge.hand_model.clone()
+        };
+        assert_eq!(surface, physical.hand_model);
+        let stiff = ContactConfig {
+            natural_frequency: SURFACE_CONTACT_FREQUENCY,
+            static_natural_frequency: SURFACE_CONTACT_FREQUENCY,
+            ..physical.contact.clone()
+        };
+        assert_eq!((&challenge.contact, &challenge.solver), (&stiff, &physical.solver));
         assert_ne!(challenge.quirks, physical.quirks);
         let c = TaskConfig::from_json(r#"{"hand_model": {"finger_drive": {"armature": 0.0}}}"#).unwrap();
         assert_eq!(c.hand_model.finger_drive.armature, 0.0);

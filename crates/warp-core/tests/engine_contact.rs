@@ -174,6 +174,34 @@ fn squeezed_20g_box_is_held_and_finger_pads_sink_at_most_1mm() {
     }
 }
 
+#[test]
+fn challenge_holds_a_saturated_finger_at_the_surface() {
+    // `challenge`'s surface contacts (task::SURFACE_CONTACT_FREQUENCY, SURFACE_FINGER_EFFORT): finger pads
+    // pressing with the tip force of a saturated finger (effort / lever) stay at the box's surface and
+    // friction holds the box; the same squeeze against the 120 Hz contacts of `physical` sinks several
+    // times deeper (docs/fidelity.md: ≈ 1 cm in GraspM3 replays with the 500 N·m effort).
+    let challenge = engine_common::engine(r#"{"profile": "challenge"}"#);
+    let force = (challenge.config().hand_model.finger_drive.max_force / FINGER_LEVER) as f32;
+    let soft = engine_common::engine(
+        r#"{"profile": "challenge", "contact": {"natural_frequency": 120, "static_natural_frequency": 120}}"#,
+    );
+    let arm = finger_pad_armature(challenge.config());
+    let [surface, sunk] = [&challenge, &soft].map(|e| squeeze(e.template(), force, LIGHT_PAD_MASS, arm, 1.0));
+    println!(
+        "saturated pads at {force:.0} N: {:.3} mm deep at 600 Hz (box slip {:.4} mm), {:.3} mm at 120 Hz",
+        surface.penetration * 1e3,
+        surface.slip * 1e3,
+        sunk.penetration * 1e3
+    );
+    assert!(surface.penetration < 1e-3, "{:.3} mm deep", surface.penetration * 1e3);
+    assert!(surface.slip.abs() < 1e-4, "the box slid {:.3} mm", surface.slip * 1e3);
+    assert!(
+        sunk.penetration > 3.0 * surface.penetration,
+        "{:.3} mm at 120 Hz",
+        sunk.penetration * 1e3
+    );
+}
+
 /// The largest steady normal force one soft contact can push back with: rapier solves a penetrating
 /// contact for the push-out velocity b ≤ `max_corrective_velocity` softened by its CFM coefficient c, so at
 /// rest the impulse per substep h is λ = m_eff·b / c, i.e. F_max = m_eff · v_max / (c · h).

@@ -221,11 +221,11 @@ fn press(json: &str, force: f32, projection: bool) -> (f32, f32, f32) {
 
 #[test]
 fn hard_contacts_stop_a_500_newton_push_at_the_surface() {
-    // Rapier's soft contacts let a 500 N push sink the pad into the box and the box into the table by
-    // centimetres; with the pass both stay within the issue's 2 mm, and the pad still rests on the box (the
-    // position stage alone lets the sustained push drive the pad through the box: the velocity stage is
-    // what stops it).
-    let json = r#"{"profile": "challenge"}"#;
+    // Rapier's soft contacts (120 Hz, `physical`'s) let a 500 N push sink the pad into the box and the box
+    // into the table by centimetres; with the pass both stay within the issue's 2 mm, and the pad still rests
+    // on the box (the position stage alone lets the sustained push drive the pad through the box: the
+    // velocity stage is what stops it).
+    let json = r#"{"profile": "challenge", "contact": {"natural_frequency": 120, "static_natural_frequency": 120}}"#;
     let (soft_hand, soft_table, _) = press(json, 500.0, false);
     let (hard_hand, hard_table, gap) = press(json, 500.0, true);
     println!(

@@ -82,13 +82,14 @@ fn episodes_continued_from_cached_warmups_are_bitwise_those_from_scratch() {
             0,
             "{cfg}: capacity 0 simulates from scratch"
         );
-        // The warm-ups held hand–object contact in half the episodes (the snapshot's contacts matter).
+        // Warm-ups that end with hand–object contact (the snapshot's contacts matter): both pressed starts,
+        // or at least one of them where challenge's stiffer contacts push the box off the other.
         let touching = want
             .iter()
             .filter(|r| r.trace.as_ref().unwrap().contact[0][0] > 0.0)
             .count();
         assert!(
-            touching >= 4,
+            touching >= 2,
             "{cfg}: only {touching} warm-ups end with hand–object contact"
         );
 
