@@ -61,6 +61,8 @@ HARD_FRICTION_RANGE = (1.0, 20.0)  # §6 / task-spec §9: hard track friction ~ 
 OBJ_SCALE_RANGE = (0.05, 0.126)  # task-spec §0: GraspM3 `obj_scale` range (normalised meshes, diagonal ≈ 2)
 
 REWARD_KINDS = ("success", "held", "success_and_held")  # §3: train on success ∧ held by default
+# The physics of training episodes (ours, issue 14 §3; the paper trained on the easy track only, §6).
+TRAIN_DYNAMICS = ("easy", "hard", "mix")
 KL_ESTIMATORS = ("analytic", "k3")
 
 
@@ -232,6 +234,14 @@ class TrainConfig:
     # `object.default_mass` / `object.default_friction` (20 g, 20; engine.easy_physics); a number overrides it.
     mass: float | None = None
     friction: float | None = None
+    # Dynamics randomisation (ours; the paper's hard-track score falls because training saw easy physics
+    # only): "easy" = every episode at mass / friction above; "hard" = each episode's mass and friction drawn
+    # uniformly from the hard track's ranges (evaluate.hard_mass_range / hard_friction_range); "mix" = each
+    # episode hard with probability `hard_share`, else easy. Drawn from (seed, iteration, rank), so a resumed
+    # run draws what the uninterrupted one would have. Hard episodes change every iteration, so their warm-ups
+    # are not reused across iterations.
+    dynamics: str = "easy"
+    hard_share: float = 0.5
     # A JSON file of TaskConfig overrides (the format of `dexwarp replay --config`, e.g.
     # {"object": {"default_mass": 0.05}}) for the run's engine; "" = none. The profile is `profile`'s. The
     # overrides are recorded in the checkpoint, which `--resume` and `dexwarp eval` use.
@@ -284,6 +294,11 @@ class TrainConfig:
             raise ConfigError(f"train.reward: {self.reward!r} is not one of {list(REWARD_KINDS)}")
         _optional_positive_float(self, "mass")
         _optional_positive_float(self, "friction")
+        if self.dynamics not in TRAIN_DYNAMICS:
+            raise ConfigError(f"train.dynamics: {self.dynamics!r} is not one of {list(TRAIN_DYNAMICS)}")
+        share = self.hard_share
+        if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
+            raise ConfigError(f"train.hard_share: expected a number in [0, 1], got {share!r}")
         _mesh_fields(self)
         _nonneg_int(self, "seed")
         _positive_int(self, "checkpoint_every")

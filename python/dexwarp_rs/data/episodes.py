@@ -207,6 +207,38 @@ def episode_schedule(
     return out
 
 
+def hard_draws(
+    rng: np.random.Generator, n: int, mass_range: Sequence[float], friction_range: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(mass (n,), friction (n,)) of n hard-track episodes (method.md §6: each uniform over its range), mass
+    drawn first: the one sampling of the hard track that evaluation, training and the Gymnasium task share."""
+    (m_lo, m_hi), (f_lo, f_hi) = mass_range, friction_range
+    return rng.uniform(m_lo, m_hi, size=n), rng.uniform(f_lo, f_hi, size=n)
+
+
+def training_physics(
+    rng: np.random.Generator,
+    n: int,
+    dynamics: str,
+    hard_share: float,
+    easy: tuple[float, float],
+    mass_range: Sequence[float],
+    friction_range: Sequence[float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """(mass (n,), friction (n,)) of n training episodes under ``train.dynamics``: "easy" = ``easy`` for all;
+    "hard" = hard-track draws for all; "mix" = each episode hard with probability ``hard_share``. The hard
+    draws are made for all n whatever the mask, so an episode's draw does not depend on the others' luck."""
+    mass, friction = np.full(n, float(easy[0])), np.full(n, float(easy[1]))
+    if dynamics == "easy":
+        return mass, friction
+    if dynamics not in ("hard", "mix"):
+        raise ValueError(f"dynamics: {dynamics!r} is not one of ['easy', 'hard', 'mix']")
+    hard = np.ones(n, dtype=bool) if dynamics == "hard" else rng.random(n) < hard_share
+    m, f = hard_draws(rng, n, mass_range, friction_range)
+    mass[hard], friction[hard] = m[hard], f[hard]
+    return mass, friction
+
+
 def engine_batch(
     data: TrainingData,
     object_ids: dict[str, int],

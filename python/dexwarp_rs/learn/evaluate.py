@@ -56,7 +56,7 @@ from ..core.config import ACTION_DIM, EvalConfig, RunConfig, load_config
 from ..core.jsonfile import write_json
 from ..data import shapes
 from ..data.demo import Demo
-from ..data.episodes import Observed, TrainingData, load_training_data, observe, replay
+from ..data.episodes import Observed, TrainingData, hard_draws, load_training_data, observe, replay
 from .checkpoint import checkpoint_file, demo_from_record, load_checkpoint, recorded_file
 from .encoder import EmbeddingCache, FrozenPointEncoder, load_encoder
 from .policy import WarpPolicy
@@ -94,8 +94,7 @@ def track_physics(
             friction = easy[1] if friction is None else friction
         return np.full(n, float(mass)), np.full(n, float(friction))
     if track == "hard":
-        rng = np.random.default_rng(cfg.seed)
-        return rng.uniform(*cfg.hard_mass_range, size=n), rng.uniform(*cfg.hard_friction_range, size=n)
+        return hard_draws(np.random.default_rng(cfg.seed), n, cfg.hard_mass_range, cfg.hard_friction_range)
     raise ValueError(f"track: {track!r} is not one of {list(TRACKS)}")
 
 

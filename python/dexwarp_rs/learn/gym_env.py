@@ -27,7 +27,8 @@ and a trajectory uniformly from that object's pool (the first `train.trajectory_
 from its own generator (seed s gives sub-environment i the seed s + i, as Gymnasium's vector envs do);
 "schedule": exactly `dexwarp train`'s episode list (`episodes.episode_schedule`, iteration 0 at reset, one
 iteration per step; num_envs = objects × train.envs_per_object). Physics: the training physics
-(`train.mass`, `train.friction`; unset: the engine's `object.default_mass` / `default_friction`), or `physics="hard"`: the hard evaluation track's per-episode draws.
+(`train.mass`, `train.friction`; unset: the engine's `object.default_mass` / `default_friction`; drawn per episode
+under `train.dynamics` "hard" / "mix"), or `physics="hard"`: the hard evaluation track's per-episode draws.
 
 This module imports gymnasium (`pip install "dexwarp[gym]"`); `import dexwarp_rs` does not import it.
 """
@@ -51,7 +52,7 @@ except ImportError as exc:  # an optional dependency: say how to get it
 
 from ..core.config import ACTION_DIM, POSE_OBS_DIM, RunConfig, load_config
 from ..core.engine import EngineFactory, easy_physics
-from ..data.episodes import Observed, episode_reward, episode_schedule, observe, replay
+from ..data.episodes import Observed, episode_reward, episode_schedule, hard_draws, observe, replay, training_physics
 from .checkpoint import load_checkpoint
 from .encoder import EmbeddingCache
 from .train import setup_run
@@ -179,13 +180,19 @@ class WarpTask:
         return out
 
     def physics_of(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
-        """(mass, friction) of one episode per generator: the training physics, or hard-track draws."""
-        ec = self.cfg.evaluate
+        """(mass, friction) of one episode per generator: the training physics (`train.dynamics`), or
+        hard-track draws."""
+        tc, ec = self.cfg.train, self.cfg.evaluate
         if self.physics == "train":
-            return np.full(len(rngs), self.train_physics[0]), np.full(len(rngs), self.train_physics[1])
-        mass = np.array([rng.uniform(*ec.hard_mass_range) for rng in rngs])
-        friction = np.array([rng.uniform(*ec.hard_friction_range) for rng in rngs])
-        return mass, friction
+            draws = [
+                training_physics(
+                    rng, 1, tc.dynamics, tc.hard_share, self.train_physics, ec.hard_mass_range, ec.hard_friction_range
+                )
+                for rng in rngs
+            ]
+        else:
+            draws = [hard_draws(rng, 1, ec.hard_mass_range, ec.hard_friction_range) for rng in rngs]
+        return np.array([m[0] for m, _ in draws]), np.array([f[0] for _, f in draws])
 
     # -- the two halves of an episode ---------------------------------------------------------------
     def observe(

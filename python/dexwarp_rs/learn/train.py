@@ -59,7 +59,15 @@ from ..core.engine import EngineFactory
 from ..data import demo as demo_mod
 from ..data import shapes
 from ..data.demo import Demo
-from ..data.episodes import TrainingData, episode_reward, episode_schedule, load_training_data, observe, replay
+from ..data.episodes import (
+    TrainingData,
+    episode_reward,
+    episode_schedule,
+    load_training_data,
+    observe,
+    replay,
+    training_physics,
+)
 from .checkpoint import (
     CHECKPOINT_FILE,
     CHECKPOINT_FORMAT,
@@ -308,18 +316,28 @@ class Trainer:
         shards = np.array_split(np.arange(len(all_eps)), self.world_size)
         return [all_eps[i] for i in shards[self.rank]]
 
+    def physics(self, iteration: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(mass, friction) of this rank's n episodes of `iteration` under `train.dynamics`, drawn from
+        (seed, iteration, rank) alone, so that a resumed run draws what the uninterrupted one would have."""
+        tc, ec = self.cfg.train, self.cfg.evaluate
+        rng = np.random.default_rng([tc.seed, iteration, self.rank])
+        return training_physics(
+            rng, n, tc.dynamics, tc.hard_share, (self.mass, self.friction), ec.hard_mass_range, ec.hard_friction_range
+        )
+
     # -- one iteration -----------------------------------------------------------------------------
     def step(self) -> dict[str, float]:
         tc = self.cfg.train
         episodes = self._episodes(self.iteration)
+        mass, friction = self.physics(self.iteration, len(episodes))
         t0 = time.perf_counter()
         observed = observe(
             self.engine,
             self.data,
             self.object_ids,
             episodes,
-            self.mass,
-            self.friction,
+            mass,
+            friction,
             num_threads=tc.num_threads or None,
         )
         t1 = time.perf_counter()
@@ -691,12 +709,17 @@ def _run_train(args: argparse.Namespace) -> int:
     try:
         trainer = Trainer(cfg, resume=resume, progress=not args.quiet, lr_override=args.lr)
         if trainer.rank == 0:
-            tc = cfg.train
+            tc, ec = cfg.train, cfg.evaluate
+            physics = f"mass {trainer.mass:g} kg, friction {trainer.friction:g}"
+            if tc.dynamics != "easy":
+                hard = f"mass U{list(ec.hard_mass_range)} kg, friction U{list(ec.hard_friction_range)}"
+                share = "every episode" if tc.dynamics == "hard" else f"{tc.hard_share:.0%} of the episodes"
+                physics += f"; dynamics {tc.dynamics}: {share} at {hard}"
             print(
                 f"dexwarp train: {len(trainer.data.train)} objects × {tc.envs_per_object} envs = "
                 f"{len(trainer.data.train) * tc.envs_per_object} episodes per iteration on {trainer.world_size} rank(s), "
                 f"{tc.iterations} iterations (from {trainer.iteration}); held out: {', '.join(trainer.data.held_out) or 'none'}\n"
-                f"  hand: {trainer.hand_label}; profile {trainer.profile}; mass {trainer.mass:g} kg, friction {trainer.friction:g}; demo: {paths.portable(trainer.demo_path)}; "
+                f"  hand: {trainer.hand_label}; profile {trainer.profile}; {physics}; demo: {paths.portable(trainer.demo_path)}; "
                 f"encoder {trainer.encoder.identity[:12]} ({paths.portable(trainer.encoder.source)}); lr {trainer.ppo.lr:.2e}; out: {tc.out_dir}"
             )
         start = time.perf_counter()
