@@ -29,7 +29,7 @@ import numpy as np
 from .. import _native
 from ..core import engine as engine_mod
 from ..core import paths
-from ..core.config import ACTION_DIM
+from ..core.config import ACTION_DIM, TRAIN_DYNAMICS
 from . import graspm3, objects, shapes
 from .demo import Demo
 
@@ -231,8 +231,8 @@ def training_physics(
     mass, friction = np.full(n, float(easy[0])), np.full(n, float(easy[1]))
     if dynamics == "easy":
         return mass, friction
-    if dynamics not in ("hard", "mix"):
-        raise ValueError(f"dynamics: {dynamics!r} is not one of ['easy', 'hard', 'mix']")
+    if dynamics not in TRAIN_DYNAMICS:
+        raise ValueError(f"dynamics: {dynamics!r} is not one of {list(TRAIN_DYNAMICS)}")
     hard = np.ones(n, dtype=bool) if dynamics == "hard" else rng.random(n) < hard_share
     m, f = hard_draws(rng, n, mass_range, friction_range)
     mass[hard], friction[hard] = m[hard], f[hard]
