@@ -423,3 +423,45 @@ def test_shipped_graspm3_model_is_complete():
     for track in ("easy", "hard"):
         assert set(report[track]["by_split"]) == {"train", "held_out"}
         assert set(report["no_warp_baseline"][track]) >= {"episodes", "success_rate", "held_rate"}
+
+
+def test_eval_defaults_to_the_checkpoints_objects(checkpoint, tmp_path):
+    """Without --meshdata/--trajectories/--mesh/--objects, eval rolls out the split the checkpoint trained on
+    and held out, from the folders it recorded, not every built-in object."""
+    from dexwarp_rs.learn import evaluate as evaluate_mod
+
+    _, path = checkpoint
+    parser = argparse.ArgumentParser()
+    evaluate_mod.register(parser.add_subparsers())
+    out = tmp_path / "eval"
+    args = parser.parse_args(
+        ["eval", "--checkpoint", path, "--max-trajectories", "1", "--track", "easy", "--no-baseline"]
+        + ["--out", str(out), "--quiet"]
+    )
+    assert args.func(args) == 0
+    report = json.loads((out / "eval.json").read_text())
+    assert set(report["per_object"]) == set(OBJECTS + HELD_OUT)
+    assert {report["per_object"][n]["split"] for n in OBJECTS} == {"train"}
+    assert report["per_object"][HELD_OUT[0]]["split"] == "held_out"
+
+
+def test_checkpoint_sources_resolve_the_recorded_folders(checkpoint, tmp_path, monkeypatch):
+    from dexwarp_rs.learn.evaluate import checkpoint_objects, checkpoint_sources
+
+    ckpt, path = checkpoint
+    assert checkpoint_sources(ckpt, path) == ("", "", ())  # the built-in folders, as load_training_data takes them
+    assert checkpoint_objects(ckpt, ()) == OBJECTS + HELD_OUT
+    assert checkpoint_objects(ckpt, (f"/somewhere/{OBJECTS[0]}.obj",)) == OBJECTS[1:] + HELD_OUT
+    (tmp_path / "graspm3" / "meshdata").mkdir(parents=True)
+    (tmp_path / "graspm3" / "trajectories").mkdir()
+    monkeypatch.setenv("DEXWARP_DATA", str(tmp_path))
+    record = {"meshdata": "$DEXWARP_DATA/graspm3/meshdata", "trajectories": "$DEXWARP_DATA/graspm3/trajectories"}
+    got = checkpoint_sources(dict(ckpt, data=record), path)
+    assert got == (str(tmp_path / "graspm3" / "meshdata"), str(tmp_path / "graspm3" / "trajectories"), ())
+    gone = dict(ckpt, data=dict(record, trajectories="$DEXWARP_DATA/elsewhere"))
+    with pytest.raises(FileNotFoundError, match=r"trajectories \$DEXWARP_DATA/elsewhere.*pass --trajectories"):
+        checkpoint_sources(gone, path)
+    lost_mesh = dict(ckpt, data=dict(record, meshes=[{"path": str(tmp_path / "gone.obj"), "sha256": "0"}]))
+    with pytest.raises(FileNotFoundError, match="gone.obj.*pass --mesh"):
+        checkpoint_sources(lost_mesh, path)
+    assert checkpoint_sources({k: v for k, v in ckpt.items() if k != "data"}, path) == ("", "", ())

@@ -17,10 +17,11 @@ labelled train / held_out from the checkpoint's recorded split (anything else: "
 before any policy acts, also in another physics (`--profile`, which a policy is never evaluated in: it runs
 in the profile it was trained in). Its report has "no_warp_baseline" and no policy tracks.
 
-Objects: the built-in ones (or `--meshdata`/`--trajectories`), or mesh files (`--mesh`, or `meshes` of the
-`[evaluate]` table of the checkpoint's or `--config`'s run config): each normalised, decomposed (cached) and
-given episodes as the built-in shapes are (`shapes.mesh_objects`); with meshes, only they are evaluated unless
-`--objects` names more.
+Objects: by default the checkpoint's own (the split it trained on and held out, from the folders and mesh
+files it recorded: `checkpoint_sources`); or `--meshdata`/`--trajectories`, or mesh files (`--mesh`, or
+`meshes` of the `[evaluate]` table of the checkpoint's or `--config`'s run config): each normalised,
+decomposed (cached) and given episodes as the built-in shapes are (`shapes.mesh_objects`); with meshes, only
+they are evaluated unless `--objects` names more.
 
 Outputs: eval.json, per_object.csv and per_object.png (success per object, one bar group each) in --out
 (and the JSON also at --json):
@@ -56,7 +57,15 @@ from ..core.config import ACTION_DIM, EvalConfig, RunConfig, load_config
 from ..core.jsonfile import write_json
 from ..data import shapes
 from ..data.demo import Demo
-from ..data.episodes import Observed, TrainingData, hard_draws, load_training_data, observe, replay
+from ..data.episodes import (
+    Observed,
+    TrainingData,
+    default_sources,
+    hard_draws,
+    load_training_data,
+    observe,
+    replay,
+)
 from .checkpoint import checkpoint_file, demo_from_record, load_checkpoint, recorded_file
 from .encoder import EmbeddingCache, FrozenPointEncoder, load_encoder
 from .policy import WarpPolicy
@@ -370,6 +379,46 @@ def write_success_chart(report: dict[str, Any], path: Path) -> None:
     os.replace(tmp, path)
 
 
+def checkpoint_sources(ckpt: dict, where: str | os.PathLike[str]) -> tuple[str, str, tuple[str, ...]]:
+    """(meshdata, trajectories, mesh files) a checkpoint was trained on, on this machine: what `dexwarp eval`
+    rolls out when its command line names no objects' source, so that a GraspM3 model is not silently
+    evaluated on the built-in shapes. "" for the built-in folders (as `load_training_data` takes them);
+    checkpoints older than the `data` record evaluate the built-in objects, as they always did."""
+    record = ckpt.get("data") or {}
+    builtin = [p.resolve() for p in default_sources()]
+    folders = []
+    for key, flag in (("meshdata", "--meshdata"), ("trajectories", "--trajectories")):
+        ref = record.get(key)
+        if not ref:
+            folders.append("")
+            continue
+        here = recorded_file(ref)
+        if here is None:
+            raise FileNotFoundError(
+                f"{where}: the checkpoint was trained on {key} {ref}, which is not on this machine; "
+                f"pass {flag} (or set DEXWARP_DATA)"
+            )
+        folders.append("" if here.resolve() in builtin else str(here))
+    meshes = []
+    for r in record.get("meshes") or ():
+        here = recorded_file(r["path"])
+        if here is None:
+            raise FileNotFoundError(
+                f"{where}: the checkpoint was trained on the mesh file {r['path']}, which is not on this machine; "
+                "pass --mesh"
+            )
+        meshes.append(str(here))
+    return folders[0], folders[1], tuple(meshes)
+
+
+def checkpoint_objects(ckpt: dict, meshes: tuple[str, ...]) -> tuple[str, ...]:
+    """The objects of a checkpoint's split (trained on and held out) that come from its trajectory folder:
+    `load_training_data`'s names (mesh files, named by stem, are added by it after them)."""
+    from_meshes = {Path(m).stem for m in meshes}
+    split = list(ckpt["split"]["train"]) + list(ckpt["split"]["held_out"])
+    return tuple(n for n in split if n not in from_meshes)
+
+
 # ------------------------------------------------------------------------------------------------
 # CLI
 # ------------------------------------------------------------------------------------------------
@@ -378,7 +427,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "eval",
         help="evaluate a trained policy (easy / hard track, vs the no-warp baseline)",
         description="Deterministic evaluation (method.md §6): one rollout per object and trajectory index. "
-        "Without --meshdata/--trajectories: the built-in objects.",
+        "Without --meshdata/--trajectories/--mesh: the objects the checkpoint was trained on and held out, "
+        "from the folders (or mesh files) it recorded.",
     )
     p.add_argument(
         "--checkpoint",
@@ -386,8 +436,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="PT",
         help="a checkpoint written by `dexwarp train`, an exported model, or a folder holding one",
     )
-    p.add_argument("--meshdata", metavar="DIR", help="GraspM3-layout meshdata folder (default: built-in objects)")
-    p.add_argument("--trajectories", metavar="DIR", help="trajectory folder, <object>.npy (default: built-in)")
+    p.add_argument("--meshdata", metavar="DIR", help="GraspM3-layout meshdata folder (default: the checkpoint's)")
+    p.add_argument("--trajectories", metavar="DIR", help="trajectory folder, <object>.npy (default: the checkpoint's)")
     p.add_argument("--objects", nargs="+", metavar="NAME", help="only these objects")
     shapes.add_mesh_arguments(p, "evaluate")
     p.add_argument("--config", metavar="TOML", help="a run config whose [evaluate] table replaces the checkpoint's")
@@ -448,10 +498,16 @@ def _run_eval(args: argparse.Namespace) -> int:
     }
     ecfg = dataclasses.replace(base, **{k: v for k, v in overrides.items() if v is not None})
     ecfg.validate()
+    meshdata, trajectories, names = args.meshdata or "", args.trajectories or "", tuple(args.objects or ())
+    if not (args.meshdata or args.trajectories or ecfg.meshes):
+        meshdata, trajectories, meshes = checkpoint_sources(ckpt, args.checkpoint)
+        ecfg = dataclasses.replace(ecfg, meshes=meshes)
+        if not names:
+            names = checkpoint_objects(ckpt, meshes)
     data = load_training_data(
-        args.meshdata or "",
-        args.trajectories or "",
-        tuple(args.objects or ()),
+        meshdata,
+        trajectories,
+        names,
         canonicalise=cfg.train.canonicalise,
         meshes=ecfg.meshes,
         mesh_scale=ecfg.mesh_scale,
