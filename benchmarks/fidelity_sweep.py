@@ -57,7 +57,8 @@ def main() -> None:
         eng, hand = engine.make_engine(args.hand, cfg)
         objs = objects.from_graspm3(g3 / "meshdata", names)
         ids = dict(zip(objs.names, objs.register(eng)))
-        rs = replay.build(g3 / "trajectories", names, ids, args.profile, 0.02, 20.0)
+        # The replayed mass and friction are the engine's (task-spec §5.2), so `object` overrides apply.
+        rs = replay.build(g3 / "trajectories", names, ids, args.profile, *engine.easy_physics(eng))
         lab = [labels.get(n, int(b)) for n, b in zip(rs.names, rs.traj_index)]
         sel = np.array([i for i, x in enumerate(lab) if x is not None and x.label in ("success", "failure")])
         sel = sel[:: args.stride]
