@@ -29,20 +29,18 @@ use serde_json::{Map, Value};
 use crate::error::{Error, Result};
 use crate::hand::{Drive, HandOptions};
 
-/// Armature (kg, kg·m²) of the 6 virtual wrist joints (ours; Isaac uses 0). Without it ~2 % of GraspM3
-/// replays end with the wrist thrown at > 50 m/s when a finger wedges the object against the table; with
-/// it 0.5 %, at unchanged replay success (815 labelled trajectories). rapier-notes R8 recommends the same
-/// 0.01 on the wrist hinges of the MuJoCo cross-check.
+/// Armature (kg, kg·m²) of the 6 virtual wrist joints (ours; Isaac uses 0): without it a finger that wedges
+/// the object against the table can throw the light wrist chain (docs/fidelity.md, "Where the engine's
+/// defaults come from"). rapier-notes R8 recommends the same 0.01 on the wrist hinges of the MuJoCo
+/// cross-check.
 pub const WRIST_ARMATURE: f64 = 0.01;
 
 /// Armature (kg·m²) of the finger joints, both profiles (ours; Isaac's fingers have none). A geared finger
 /// servo reflects rotor inertia × ratio² onto its joint, of this order (inference; the O6's motor data are
 /// not public), and rapier-notes R8 puts the same 0.001 on the MuJoCo fingers. Rapier needs it where PhysX
 /// does not: its contact spring and push-back capacity scale with the effective mass, so a bare 1.4–12 g
-/// finger link sinks deeper into the object (squeeze test at 10 N: 1.5 mm with bare pads, 0.6 mm with this,
-/// `tests/engine_contact.rs`; 11 mm bare with the former 4 solver substeps), and with friction in the push-out pass
-/// ([`ContactConfig::friction_in_bias_pass`]) bare links chatter: 16 of 272 labelled GraspM3 replays
-/// (`challenge`, every 3rd, README sweep) diverged with fingers above 2000 rad/s, 2 with this armature.
+/// finger link sinks deeper into the object (`tests/engine_contact.rs`), and with friction in the push-out
+/// pass ([`ContactConfig::friction_in_bias_pass`]) bare links chatter until they diverge.
 pub const FINGER_ARMATURE: f64 = 0.001;
 
 /// Natural frequency (Hz) of every contact in `challenge`, hand–object and object–table (ours; `physical`
@@ -50,14 +48,14 @@ pub const FINGER_ARMATURE: f64 = 0.001;
 /// springs whose stiffness scales with the effective mass. At 120 Hz the saturated fingers wedge the object
 /// ≈ 1 cm deep and hold whatever the friction; at 2000 Hz rapier's sweeps no longer converge on a squeezed
 /// 20 g body and throw it. 600 Hz with [`SURFACE_FINGER_EFFORT`] holds the fingers 0.8 mm deep and best
-/// predicts Isaac's labels on half A (docs/fidelity.md, "Contacts at the surface").
+/// predicts Isaac's labels on half A (docs/fidelity.md, "Surface contacts are `challenge`'s defaults").
 pub const SURFACE_CONTACT_FREQUENCY: f64 = 600.0;
 
 /// Finger effort limit (N·m) in `challenge` (ours; Isaac's is 500 N·m, [`Drive::CHALLENGE_FINGER`], kept in
 /// `physical`). Rapier's contacts cannot resist a 500 N·m finger at the surface (4.6 mm deep at 600 Hz, 1.7 mm
 /// at 50 N·m); the squeeze's size barely decides whether a grasp holds while it is far above the object's
 /// weight, its direction and the friction do. 20 N·m is the substitute that keeps the contact at the surface,
-/// so that friction, not the wedge, holds the grasp (docs/fidelity.md).
+/// so that the contact geometry there, not a 1 cm wedge, decides the grasp (docs/fidelity.md).
 pub const SURFACE_FINGER_EFFORT: f64 = 20.0;
 
 /// The two readings of the challenge's physics (module docs).
@@ -309,20 +307,19 @@ impl FrictionCombine {
 /// Rapier's contact is a spring whose stiffness scales with the pair's effective mass, and a penetrating
 /// contact pushes back at most at `max_corrective_velocity`. At rest that caps one contact's normal force
 /// at F_max = m_eff · v_max / (c · h) (c: the softness' CFM coefficient, h: the substep): ≈ 76 N for the
-/// 20 g box against heavy pads with these defaults, a few N against a bare finger link. Under the
-/// challenge's 500 N·m finger drives the fingers therefore sink ~1 cm into the object (as in MuJoCo,
-/// fidelity-notes.md), and the grasp holds by friction (which must act in the push-out pass too,
-/// [`ContactConfig::friction_in_bias_pass`]); stiffer or faster-correcting contacts instead let the
-/// kN-scale squeeze squirt the 20 g object out of the hand.
+/// 20 g box against heavy pads at 120 Hz, a few N against a bare finger link. Under `physical`'s 500 N·m
+/// finger drives the fingers therefore sink ~1 cm into the object (as in MuJoCo, fidelity-notes.md), held
+/// there by friction in the push-out pass ([`ContactConfig::friction_in_bias_pass`]); stiffer or
+/// faster-correcting contacts instead let the kN-scale squeeze squirt the 20 g object out of the hand, which
+/// is why `challenge` stiffens the contacts only together with a lower effort ([`SURFACE_FINGER_EFFORT`]).
+/// Where each default comes from, with its measurements: docs/fidelity.md, "Where the engine's defaults
+/// come from".
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ContactConfig {
-    /// Natural frequency (Hz) of dynamic–dynamic contacts (hand–object). Squeeze test, 10 N on the 20 g
-    /// box: 0.60 mm with 1 kg pads, 1.5 mm with bare 5 g pads; rapier's default 30 Hz, ζ = 10: 9.5 mm with
-    /// 1 kg pads.
-    /// 240 Hz raises the hold force but reproduces fewer of Isaac's replay successes (74.7 % vs 96.4 % of
-    /// every 3rd labelled GraspM3 replay, `challenge`, README sweep; before friction in the push-out pass:
-    /// 50 % vs 65 % on 40 Isaac-lifted ones).
+    /// Natural frequency (Hz) of dynamic–dynamic contacts (hand–object). Rapier's default 30 Hz lets a
+    /// 10 N squeeze sink the 20 g box centimetres deep; 120 Hz keeps it under 1 mm (`tests/engine_contact.rs`)
+    /// and, with 500 N·m fingers, reproduced Isaac's replay successes best.
     pub natural_frequency: f64,
     /// Damping ratio of dynamic–dynamic contacts.
     pub damping_ratio: f64,
@@ -337,27 +334,20 @@ pub struct ContactConfig {
     /// under-report penetration (R6).
     pub recycling: bool,
     /// Speculative contact distance, m: Isaac's `contact_offset` (§1). Rapier's default 2 cm makes many
-    /// needless pairs around a 5 cm object (and replayed worse: 35 % vs 50 % at 1 cm).
+    /// needless pairs around a 5 cm object, and replayed Isaac's successes worse.
     pub prediction_distance: f64,
     /// Cap on the penetration push-out velocity, m/s (rapier's default 3; Isaac's
-    /// `max_depenetration_velocity` is 1000, §1). With 3 m/s squeezed objects are shot out of the hand
-    /// (replay success 30 % → 50 % at 0.3 m/s under an early contact model). 1 m/s against the former 0.3 m/s,
-    /// on all 815 labelled replays (README "How far to trust it"): Isaac's known successes reproduced 91.8 % vs
-    /// 90.0 % in `challenge` (89.6 % vs 93.6 % in `physical`), and agreement with the noslip MuJoCo on all 1854
-    /// 86.3 % vs 85.1 % in `physical`, 83.7 % vs 82.5 % in `challenge`. It also sets F_max (struct docs).
+    /// `max_depenetration_velocity` is 1000, §1). Faster push-outs shoot squeezed objects out of the hand,
+    /// slower ones let the fingers sink; it also sets F_max (struct docs).
     pub max_corrective_velocity: f64,
     /// Rapier's friction model. `simplified` (rapier's default) solves one friction constraint per group
-    /// of 4 manifold points plus a twist constraint; `coulomb` one per point. The 815 labelled replays
-    /// (`challenge`, former 4 × 16 solver) gave the same agreement (56.6 %) and 88.2 % vs 88.6 % of Isaac's
-    /// successes reproduced with `coulomb`, in 18 % more time.
+    /// of 4 manifold points plus a twist constraint; `coulomb` one per point, which replayed the labelled
+    /// trajectories no differently in more time.
     pub friction_model: FrictionModelChoice,
     /// Solve friction in the biased (penetration push-out) pass of each substep too (rapier's
     /// `friction_in_bias_pass`; rapier's default is off, for tall stacks). Off, the push-out of the fingers
     /// that close inside the object (the demos close them ≈1.2 cm inside) slides the object through the
-    /// grasp without friction. Labelled GraspM3 replays (815, `challenge`, former 4 × 16 solver): Isaac's
-    /// known successes reproduced 62.5 % → 88.6 % (agreement 69.0 % → 56.6 %, like a MuJoCo port's 56 %,
-    /// fidelity-notes.md); with the current solver and push-out cap the median hand–object force while
-    /// lifting is 462 N, 60 N without (README fidelity sweep).
+    /// grasp without friction.
     pub friction_in_bias_pass: bool,
     /// Persistent friction anchors on hand–object contacts ([`crate::anchors`]): a sticking contact keeps
     /// its two material points and its friction rows pull them back together, as PhysX's friction patches
@@ -437,13 +427,8 @@ impl Default for ContactConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct SolverConfig {
     /// Rapier `num_solver_iterations`: solver substeps per physics step. The multibody's mass matrix is
-    /// rebuilt every substep (28 % of a step, README "Speed"). Labelled GraspM3 replays (815, README "How far
-    /// to trust it", with the former 0.3 m/s push-out cap), 2 substeps × 32 sweeps against the former 4 × 16:
-    /// Isaac's known successes reproduced 90.0 % vs 88.6 % (`challenge`; `physical` 93.6 % vs 91.1 %),
-    /// agreement with MuJoCo 70.8 % vs 65.8 % (120 episodes, MuJoCo's soft friction), 1.37× the speed; 2 × 16
-    /// runs 1.7× faster than 4 × 16 and reproduces 88.9 % (`physical` 89.6 %); 1 substep diverged twice as
-    /// often (8 of 272, sweep). With the 1 m/s cap, every 3rd labelled replay: 96.4 % (2 × 32), 85.5 % (4 × 16
-    /// and 2 × 16), README sweep.
+    /// rebuilt every substep, so few substeps with many sweeps each are cheaper than the reverse; 2 × 32
+    /// replayed Isaac's labels best of those tried, and 1 substep diverges more often.
     pub substeps: usize,
     /// Rapier `num_internal_pgs_iterations` per substep (rapier's default 1). The stiff drives, the light
     /// fingers and the contacts form a system one sweep does not converge: with 1 no Isaac-lifted
