@@ -210,3 +210,15 @@ def test_eval_names_a_bad_mesh_file(mesh_run, tmp_path):
     bad.write_text("v 0 0 0\n")
     with pytest.raises(ValueError, match=re.escape(str(bad))):
         _eval(ckpt, tmp_path / "out", "--mesh", str(bad))
+
+
+def test_eval_without_objects_takes_the_meshes_the_checkpoint_trained_on(mesh_run, tmp_path):
+    """No --mesh, --meshdata or [evaluate] meshes: the run's own mesh files, from the checkpoint's records."""
+    root, ckpt, _, _ = mesh_run
+    plain = tmp_path / "plain.toml"
+    plain.write_text("[evaluate]\nmax_trajectories = 2\n")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DEXWARP_CACHE", str(root / "cache"))
+        report = _eval(ckpt, tmp_path / "own", "--config", str(plain))
+    assert list(report["per_object"]) == ["box_a"] and report["per_object"]["box_a"]["split"] == "train"
+    assert report["evaluate"]["meshes"] == []  # the meshes are the report's `data`, not its [evaluate] table

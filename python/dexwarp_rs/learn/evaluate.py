@@ -499,9 +499,10 @@ def _run_eval(args: argparse.Namespace) -> int:
     ecfg = dataclasses.replace(base, **{k: v for k, v in overrides.items() if v is not None})
     ecfg.validate()
     meshdata, trajectories, names = args.meshdata or "", args.trajectories or "", tuple(args.objects or ())
-    if not (args.meshdata or args.trajectories or ecfg.meshes):
+    meshes = tuple(ecfg.meshes)
+    if not (args.meshdata or args.trajectories or meshes):
+        # The report records these as `data` (portable references), not in its `evaluate` table.
         meshdata, trajectories, meshes = checkpoint_sources(ckpt, args.checkpoint)
-        ecfg = dataclasses.replace(ecfg, meshes=meshes)
         if not names:
             names = checkpoint_objects(ckpt, meshes)
     data = load_training_data(
@@ -509,7 +510,7 @@ def _run_eval(args: argparse.Namespace) -> int:
         trajectories,
         names,
         canonicalise=cfg.train.canonicalise,
-        meshes=ecfg.meshes,
+        meshes=meshes,
         mesh_scale=ecfg.mesh_scale,
         mesh_up=ecfg.mesh_up,
     )
