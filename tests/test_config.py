@@ -118,8 +118,14 @@ def test_shipped_run_configs_load():
     cfg = load_config(folder / "graspm3-sample.toml")
     assert cfg.train.held_out_count >= 10 and cfg.train.split_seed >= 0  # the issue's seeded ≥ 10 held-out split
     assert load_config(folder / "small-batch.toml").policy.init_sigma < RunConfig().policy.init_sigma
-    # the challenge run is the sample's recipe in another profile (issue 14 §2): only where it runs differs
+    # the challenge run is the sample's recipe in another profile (issue 14 §2): only where and how long it runs
     challenge = load_config(folder / "graspm3-challenge.toml")
     assert challenge.train.profile == "challenge" and challenge.policy == cfg.policy and challenge.ppo == cfg.ppo
-    where = dict(profile=cfg.train.profile, out_dir=cfg.train.out_dir, num_threads=cfg.train.num_threads)
+    assert challenge.train.iterations >= cfg.train.iterations
+    where = dict(
+        profile=cfg.train.profile,
+        out_dir=cfg.train.out_dir,
+        num_threads=cfg.train.num_threads,
+        iterations=cfg.train.iterations,
+    )
     assert dataclasses.replace(challenge.train, **where) == cfg.train
