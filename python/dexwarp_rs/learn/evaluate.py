@@ -385,30 +385,22 @@ def checkpoint_sources(ckpt: dict, where: str | os.PathLike[str]) -> tuple[str, 
     evaluated on the built-in shapes. "" for the built-in folders (as `load_training_data` takes them);
     checkpoints older than the `data` record evaluate the built-in objects, as they always did."""
     record = ckpt.get("data") or {}
+
+    def here(ref: str, what: str, flag: str) -> Path:
+        found = recorded_file(ref)
+        if found is None:
+            raise FileNotFoundError(
+                f"{where}: the checkpoint was trained on {what} {ref}, which is not on this machine; pass {flag}"
+            )
+        return found
+
     builtin = [p.resolve() for p in default_sources()]
     folders = []
-    for key, flag in (("meshdata", "--meshdata"), ("trajectories", "--trajectories")):
-        ref = record.get(key)
-        if not ref:
-            folders.append("")
-            continue
-        here = recorded_file(ref)
-        if here is None:
-            raise FileNotFoundError(
-                f"{where}: the checkpoint was trained on {key} {ref}, which is not on this machine; "
-                f"pass {flag} (or set DEXWARP_DATA)"
-            )
-        folders.append("" if here.resolve() in builtin else str(here))
-    meshes = []
-    for r in record.get("meshes") or ():
-        here = recorded_file(r["path"])
-        if here is None:
-            raise FileNotFoundError(
-                f"{where}: the checkpoint was trained on the mesh file {r['path']}, which is not on this machine; "
-                "pass --mesh"
-            )
-        meshes.append(str(here))
-    return folders[0], folders[1], tuple(meshes)
+    for key in ("meshdata", "trajectories"):
+        found = here(record[key], key, f"--{key} (or set DEXWARP_DATA)") if record.get(key) else None
+        folders.append("" if found is None or found.resolve() in builtin else str(found))
+    meshes = tuple(str(here(r["path"], "the mesh file", "--mesh")) for r in record.get("meshes") or ())
+    return folders[0], folders[1], meshes
 
 
 def checkpoint_objects(ckpt: dict, meshes: tuple[str, ...]) -> tuple[str, ...]:
