@@ -76,6 +76,7 @@ from .checkpoint import (
     demo_record,
     export_model,
     load_checkpoint,
+    recorded_file,
 )
 from .encoder import EmbeddingCache, FrozenPointEncoder, load_encoder
 from .policy import WarpPolicy
@@ -156,11 +157,12 @@ def mesh_records(files: tuple[str, ...]) -> list[dict[str, str]]:
 
 def _run_meshes(cfg: RunConfig, resume: dict | None) -> tuple[str, ...]:
     """The run's mesh files: train.meshes, or when resuming the checkpoint's records where they are on this
-    machine (the config keeps the paths as typed, relative to where the run started)."""
+    machine (`recorded_file`, as `dexwarp eval` finds them), else the config's path as typed (relative to where
+    the run started)."""
     records = (resume or {}).get("data", {}).get("meshes")
     if not records:
         return tuple(cfg.train.meshes)
-    here = [paths.resolve_ref(r["path"]) for r in records]
+    here = [recorded_file(r["path"]) for r in records]
     return tuple(str(h) if h is not None and h.is_file() else m for h, m in zip(here, cfg.train.meshes))
 
 
