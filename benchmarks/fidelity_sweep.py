@@ -9,7 +9,10 @@ deepest penetration from `trace_contact`; medians over the episodes that succeed
     python benchmarks/fidelity_sweep.py '[{}, {"solver": {"substeps": 8}}]' --stride 2 --half A --json sweep.json
 
 Besides the agreement it prints the balanced accuracy (mean of the recalls of Isaac's successes and failures) and
-the AUC of the final lift against Isaac's labels (how well the engine *ranks* grasps, whatever its threshold).
+the AUC of the final lift against Isaac's labels (how well the engine *ranks* grasps, whatever its threshold),
+and each config's per-replay success agreement with the first config (``self_agreement``): with numerics-only
+overrides (more sweeps, substeps, a shorter step) it is the engine's agreement with itself, the noise floor any
+per-replay agreement with Isaac is read against.
 """
 
 from __future__ import annotations
@@ -41,6 +44,12 @@ def main() -> None:
         choices=("A", "B", "all"),
         help="the fixed seeded half of the objects (grasp_stats.object_half): settings are chosen on A",
     )
+    ap.add_argument(
+        "--ensemble-json",
+        default=None,
+        help="with two or more configs: write grasp_stats.ensemble_metrics of all of them (their per-replay "
+        "agreement with each other and their vote against Isaac's labels) to this JSON file",
+    )
     args = ap.parse_args()
     g3 = paths.graspm3_dir()
     if g3 is None:
@@ -52,6 +61,7 @@ def main() -> None:
     if args.half != "all":
         names = grasp_stats.object_half(names)[0 if args.half == "A" else 1]
     rows = []
+    first_ok = None
     for override in json.loads(args.configs):
         cfg = {"profile": args.profile, **override}
         eng, hand = engine.make_engine(args.hand, cfg)
@@ -66,6 +76,8 @@ def main() -> None:
         t0 = time.perf_counter()
         res = eng.rollout(batch, record=np.ones(len(sel), dtype=bool))
         ok = res["success"].astype(bool)
+        first_ok = ok if first_ok is None else first_ok
+        self_agreement = float(np.mean(ok == first_ok))
         isaac = np.array([lab[i].label == "success" for i in sel])
         conf = replay.confusion(ok, [lab[i].label for i in sel])
         # An episode that diverged before its first control step has no trace: traces are indexed by trace_index.
@@ -89,7 +101,7 @@ def main() -> None:
             f"isaac_successes_reproduced={conf['isaac_successes_reproduced']:.3f} "
             f"success={conf['dexwarp_success_rate_on_labelled']:.3f} "
             f"finger_gap_rad={hold['finger_gap_rad']:.4f} hold_force_N={hold['hold_force_N']:.0f} "
-            f"hold_depth_mm={1e3 * hold['hold_depth_m']:.1f} "
+            f"hold_depth_mm={1e3 * hold['hold_depth_m']:.1f} self_agreement={self_agreement:.3f} "
             f"diverged={int(np.sum(res['status'] != 0))} ({time.perf_counter() - t0:.0f} s)",
             flush=True,
         )
@@ -102,8 +114,14 @@ def main() -> None:
                 "failure_recall": fail_recall,
                 "balanced_accuracy": balanced,
                 "auc_final_lift": auc,
+                "self_agreement": self_agreement,
                 **hold,
                 "diverged": int(np.sum(res["status"] != 0)),
+                # per replay, in the selection's order: what an ensemble of configs or a plot needs
+                "replays": [f"{rs.names[i]}:{int(rs.traj_index[i])}" for i in sel],
+                "isaac_success": isaac.astype(int).tolist(),
+                "success": ok.astype(int).tolist(),
+                "final_lift": np.asarray(res["final_lift"], dtype=float).round(5).tolist(),
             }
         )
         if args.json_path:
@@ -111,6 +129,18 @@ def main() -> None:
         reasons = Counter(r.split(":")[0] for r, s in zip(res["status_reason"], res["status"]) if s != 0)
         if reasons:
             print("  diverged because: " + "; ".join(f"{n}× {r}" for r, n in reasons.most_common(3)), flush=True)
+    if len(rows) > 1:
+        ens = grasp_stats.ensemble_metrics(np.array([r["success"] for r in rows]), np.array(rows[0]["isaac_success"]))
+        rate = {k: "-" if v is None else f"{v:.3f}" for k, v in ens["isaac_success_rate"].items()}
+        print(
+            f"ensemble of the {len(rows)} configs: self_agreement={ens['self_agreement']['mean']:.3f} "
+            f"(min {ens['self_agreement']['min']:.3f}) unanimous={ens['unanimous_share']:.3f} "
+            f"vote_auc={ens['vote_auc']:.3f} majority_balanced={ens['majority']['balanced_accuracy']:.3f} "
+            f"isaac_success_where_all_succeed={rate['all_succeed']} all_fail={rate['all_fail']} split={rate['split']}",
+            flush=True,
+        )
+        if args.ensemble_json:
+            write_json({"overrides": [r["override"] for r in rows], **ens}, args.ensemble_json)
 
 
 if __name__ == "__main__":

@@ -297,6 +297,47 @@ def test_label_metrics():
     assert m["agreement"] == pytest.approx(4 / 7)
 
 
+def test_ensemble_metrics_on_a_hand_counted_example():
+    isaac = np.array([1, 1, 0, 0, 1, 0], dtype=bool)
+    runs = np.array(
+        [
+            [1, 1, 0, 1, 0, 0],
+            [1, 0, 0, 1, 0, 0],
+            [1, 1, 0, 0, 0, 1],
+        ],
+        dtype=bool,
+    )
+    m = gs.ensemble_metrics(runs, isaac)
+    # pairs (0,1): 5/6, (0,2): 4/6, (1,2): 3/6
+    assert m["self_agreement"]["mean"] == pytest.approx((5 + 4 + 3) / 18)
+    assert m["self_agreement"]["min"] == pytest.approx(3 / 6)
+    # unanimous: replays 0 (all succeed), 2 and 4 (all fail)
+    assert m["unanimous_share"] == pytest.approx(3 / 6)
+    assert m["isaac_success_rate"] == {"all_succeed": 1.0, "all_fail": 0.5, "split": pytest.approx(1 / 3)}
+    # majority (> half of 3): replays 0, 1, 3 succeed
+    assert m["majority"] == gs.label_metrics(np.array([1, 1, 0, 1, 0, 0], dtype=bool), isaac)
+    assert m["vote_auc"] == pytest.approx(gs.auc(runs.mean(axis=0), isaac))
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.booleans()), min_size=2, max_size=40), st.integers(2, 5))
+def test_identical_runs_are_unanimous_and_vote_as_one(pairs, k):
+    ours, isaac = (np.array(v, dtype=bool) for v in zip(*pairs))
+    m = gs.ensemble_metrics(np.tile(ours, (k, 1)), isaac)
+    assert m["self_agreement"] == {"mean": 1.0, "min": 1.0}
+    assert m["unanimous_share"] == 1.0
+    assert m["isaac_success_rate"]["split"] is None
+    assert m["majority"] == gs.label_metrics(ours, isaac)
+    assert m["vote_auc"] == gs.auc(ours.astype(float), isaac)
+
+
+def test_ensemble_metrics_rejects_a_single_run_or_mismatched_shapes():
+    with pytest.raises(ValueError, match="K >= 2"):
+        gs.ensemble_metrics(np.ones((1, 3), dtype=bool), np.ones(3, dtype=bool))
+    with pytest.raises(ValueError, match="for 4 labels"):
+        gs.ensemble_metrics(np.ones((2, 3), dtype=bool), np.ones(4, dtype=bool))
+
+
 # --- object halves ---------------------------------------------------------------------------------------------------
 def test_object_half_is_a_fixed_seeded_split():
     names = [f"obj{i:02d}" for i in range(60)]

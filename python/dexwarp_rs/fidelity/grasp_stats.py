@@ -378,6 +378,38 @@ def label_metrics(ours: np.ndarray, isaac_success: np.ndarray) -> dict[str, Any]
     }
 
 
+def ensemble_metrics(outcomes: np.ndarray, isaac_success: np.ndarray) -> dict[str, Any]:
+    """How K runs of the same labelled replays (rows of ``outcomes``, K × N, e.g. the engine under K solver
+    settings that change only its numerics) agree with each other and, voting, with Isaac's labels.
+
+    ``self_agreement``: the pairwise per-replay agreements (mean, min); ``unanimous_share``: the replays every
+    run agrees on; ``vote_auc``: the AUC of the share of runs that succeed (a success probability, ties ½);
+    ``majority``: ``label_metrics`` of more than half the runs succeeding; ``isaac_success_rate``: Isaac's success
+    rate where all runs succeed, where all fail, and where they split. A replay whose outcome flips under a
+    numerics-only change is one no single run can be trusted to predict."""
+    o = np.asarray(outcomes, dtype=bool)
+    y = np.asarray(isaac_success, dtype=bool)
+    if o.ndim != 2 or o.shape[0] < 2 or o.shape[1:] != y.shape:
+        raise ValueError(f"ensemble_metrics: expected outcomes (K >= 2, {y.size}) for {y.size} labels, got {o.shape}")
+    k = o.shape[0]
+    pairs = [float(np.mean(o[i] == o[j])) for i in range(k) for j in range(i + 1, k)]
+    vote = o.mean(axis=0)
+    all_ok, all_fail = vote == 1.0, vote == 0.0
+    split = ~(all_ok | all_fail)
+
+    def rate(mask: np.ndarray) -> float | None:
+        return float(y[mask].mean()) if mask.any() else None
+
+    return {
+        "runs": k,
+        "self_agreement": {"mean": float(np.mean(pairs)), "min": float(np.min(pairs))},
+        "unanimous_share": float(np.mean(~split)),
+        "vote_auc": auc(vote, y),
+        "majority": label_metrics(vote > 0.5, y),
+        "isaac_success_rate": {"all_succeed": rate(all_ok), "all_fail": rate(all_fail), "split": rate(split)},
+    }
+
+
 # --- fixed object halves -----------------------------------------------------------------------------------------
 HALF_SEED = 0
 
