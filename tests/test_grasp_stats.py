@@ -316,7 +316,8 @@ def test_ensemble_metrics_on_a_hand_counted_example():
     assert m["isaac_success_rate"] == {"all_succeed": 1.0, "all_fail": 0.5, "split": pytest.approx(1 / 3)}
     # majority (> half of 3): replays 0, 1, 3 succeed
     assert m["majority"] == gs.label_metrics(np.array([1, 1, 0, 1, 0, 0], dtype=bool), isaac)
-    assert m["vote_auc"] == pytest.approx(gs.auc(runs.mean(axis=0), isaac))
+    # votes 1, 2/3, 0 (Isaac successes) against 0, 2/3, 1/3 (failures): 3 + 2.5 + 0.5 of 9 pairs, ties ½
+    assert m["vote_auc"] == pytest.approx(6 / 9)
 
 
 @settings(max_examples=50, deadline=None)
