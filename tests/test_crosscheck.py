@@ -72,6 +72,7 @@ def toy_hand(slide_kp=4e4, slide_kd=80.0, slide_fmax=1000.0) -> dict:
             "damping": kd,
             "max_force": fmax,
             "armature": 0.0,
+            "friction": 0.0,
             "command": command,
         }
 

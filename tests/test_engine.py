@@ -227,6 +227,9 @@ def test_describe_hand_is_the_simulated_hand(engine):
     assert h["wrist_offset"] == pytest.approx([0, 0, 0.6025])
     assert h["link_linear_damping"] == 50.0
     assert {j["max_force"] for j in h["joints"]} == {1000.0, 500.0}
+    assert {j["friction"] for j in h["joints"]} == {0.0}  # the challenge's asset: no joint friction
+    f, _ = engine_mod.make_engine(None, {"hand_model": {"finger_drive": {"friction": 2.5}}})
+    assert [j["friction"] for j in f.describe_hand()["joints"]] == [0.0] * 6 + [2.5] * 11
 
 
 def test_object_hulls_are_the_simulated_pieces():

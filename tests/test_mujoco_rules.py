@@ -82,6 +82,25 @@ def test_free_space_episodes_take_the_engines_steps_and_score_as_rapier(scenario
     assert abs(mujoco["max_lift"] - rapier["max_lift"][0]) < 1e-3
 
 
+def test_finger_joint_friction_holds_the_fingers_in_both_engines(no_data):
+    """Dry joint friction (Drive.friction) is the same bound in both engines: 0.3 N·m of it keeps the fingers of
+    a 0.05 N·m drive where the reset put them, in rapier and in MuJoCo, while without it both close them."""
+    w = _native.NUM_WRIST_COMMANDS
+    off = np.zeros((8, _native.NUM_COMMANDS))
+    off[:, w:] = 1.2  # close every finger
+    moved = {}
+    for friction in (0.0, 0.3):
+        sc = builtin_scenario(config={"hand_model": {"finger_drive": {"max_force": 0.05, "friction": friction}}})
+        episode = free_space_episode(sc, off)
+        rapier = sc.engine.rollout(sc.batch([episode]), record=np.ones(1, dtype=bool))
+        mujoco = sc.run_mujoco(episode, record=True)
+        q_r = np.asarray(rapier["trace_joint_pos"][0])[:, 6:]
+        q_m = np.asarray(mujoco["trace_joint_pos"])[:, 6:]
+        moved[friction] = (np.abs(q_r - q_r[0]).max(), np.abs(q_m - q_m[0]).max())
+    assert min(moved[0.0]) > 0.3, moved
+    assert max(moved[0.3]) < 0.01, moved
+
+
 # Criteria against the resting bottle (settled at z ≈ 0.632 in both engines), each decided far from its
 # threshold: (overrides of `criteria`, whether the resting object counts as a success from control step 0).
 CRITERIA = [
@@ -241,13 +260,14 @@ def _check_model_against_the_engine(scenario: xc.Scenario, noslip: int = mjm.NOS
             err_msg=link["name"],
         )
         assert m.body_gravcomp[b] == 1.0
-    # joints: the ranges the engine enforces, armature, and PD drives with the engine's gains
+    # joints: the ranges the engine enforces, armature, friction, and PD drives with the engine's gains
     for j in desc["joints"]:
         jid = m.joint(f"hand/{j['name']}").id
         assert bool(m.jnt_limited[jid]) == j["limited"], j["name"]
         if j["limited"]:
             np.testing.assert_array_equal(m.jnt_range[jid], [j["lower"], j["upper"]])
         assert m.dof_armature[m.jnt_dofadr[jid]] == j["armature"]
+        assert m.dof_frictionloss[m.jnt_dofadr[jid]] == j["friction"]
         a = m.actuator(f"hand/{j['name']}").id
         assert m.actuator_trnid[a, 0] == jid
         assert (m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 1], m.actuator_biasprm[a, 2]) == (
@@ -292,6 +312,7 @@ def _check_model_against_the_engine(scenario: xc.Scenario, noslip: int = mjm.NOS
         ("challenge", None),
         ("physical", {"contact": {"friction_combine": "average"}}),
         ("challenge", {"contact": {"friction_combine": "min"}}),
+        ("challenge", {"hand_model": {"finger_drive": {"friction": 2.0}}}),
     ],
 )
 def test_the_model_carries_the_engines_description_and_rules(no_data, profile, config):

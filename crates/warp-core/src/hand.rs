@@ -124,7 +124,7 @@ pub enum JointKind {
 }
 
 /// PD position drive of one joint: τ = stiffness·(q* − q) − damping·q̇, clipped to ±max_force
-/// (task-spec §3.3), plus the joint's armature (rotor inertia added to the DOF).
+/// (task-spec §3.3), plus the joint's armature (rotor inertia added to the DOF) and dry joint friction.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Drive {
@@ -137,6 +137,12 @@ pub struct Drive {
     /// Armature, kg (prismatic) or kg·m² (revolute). Isaac uses 0; MuJoCo needs some for stiff drives on
     /// light links (rapier-notes R8).
     pub armature: f64,
+    /// Dry joint friction, N or N·m: the largest force friction exerts against the joint's motion (MuJoCo's
+    /// `frictionloss`, rapier's `Multibody::frictions`). The challenge's asset sets none; PhysX gives each
+    /// articulation joint a friction ∝ the force it transmits unless Isaac resets it (isaac-physx.md §3, H6),
+    /// which a constant bound approximates.
+    #[serde(default)]
+    pub friction: f64,
 }
 
 impl Drive {
@@ -146,6 +152,7 @@ impl Drive {
         damping: WRIST_DAMPING,
         max_force: WRIST_MAX_FORCE,
         armature: 0.0,
+        friction: 0.0,
     };
     /// The challenge's finger drive (task-spec §3.3), no armature.
     pub const CHALLENGE_FINGER: Drive = Drive {
@@ -153,6 +160,7 @@ impl Drive {
         damping: FINGER_DAMPING,
         max_force: FINGER_MAX_FORCE,
         armature: 0.0,
+        friction: 0.0,
     };
 
     fn validate(&self, name: &str) -> Result<()> {
@@ -161,6 +169,7 @@ impl Drive {
             ("damping", self.damping),
             ("max_force", self.max_force),
             ("armature", self.armature),
+            ("friction", self.friction),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::arg(
@@ -542,6 +551,7 @@ impl HandModel {
                     damping: j.drive.damping,
                     max_force: j.drive.max_force,
                     armature: j.drive.armature,
+                    friction: j.drive.friction,
                     limited: j.limit_enforced(context.wrist_angle_limits),
                     command: match j.command {
                         JointCommand::Action(action) => CommandDescription::Action { action },
@@ -678,6 +688,8 @@ pub struct JointDescription {
     pub max_force: f64,
     /// Armature.
     pub armature: f64,
+    /// Dry joint friction ([`Drive::friction`]).
+    pub friction: f64,
     /// Whether the simulation enforces `lower` / `upper` ([`Joint::limit_enforced`]).
     pub limited: bool,
     /// `{"action": i}` or `{"coupled": joint index, "ratio": r}`.
@@ -1344,7 +1356,8 @@ mod tests {
                 stiffness: 40000.0,
                 damping: 80.0,
                 max_force: 1000.0,
-                armature: 0.0
+                armature: 0.0,
+                friction: 0.0
             }
         );
         assert_eq!(
@@ -1353,7 +1366,8 @@ mod tests {
                 stiffness: 10000.0,
                 damping: 20.0,
                 max_force: 500.0,
-                armature: 0.0
+                armature: 0.0,
+                friction: 0.0
             }
         );
         // Masses: the hand proper weighs 0.114 kg (task-spec §3.2); massless links got the configured mass.

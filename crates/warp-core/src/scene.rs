@@ -134,6 +134,7 @@ struct JointTemplate {
     coord: usize,
     joint: GenericJoint,
     armature: f64,
+    friction: f64,
 }
 
 /// Everything about a scene that does not change between episodes (module docs).
@@ -247,6 +248,7 @@ impl SceneTemplate {
                 coord,
                 joint: builder.build(),
                 armature: j.drive.armature,
+                friction: j.drive.friction,
             });
         }
 
@@ -505,7 +507,7 @@ impl<'t> Scene<'t> {
     }
 
     /// Teleports the hand joints to `q` (from the zero velocity state of a fresh world), updates the link
-    /// poses, and (re)computes the per-DoF damping and armature at this configuration (module docs).
+    /// poses, and (re)computes the per-DoF damping, armature and dry friction at this configuration (module docs).
     fn set_joint_positions(&mut self, q: &[f64; NUM_JOINTS]) {
         let tpl = self.template;
         let world = &mut self.world;
@@ -523,7 +525,7 @@ impl<'t> Scene<'t> {
         mb.forward_kinematics(&world.bodies, false);
         mb.update_rigid_bodies(&mut world.bodies, true);
 
-        // Link damping projected on the joint-space diagonal (module docs), then armature.
+        // Link damping projected on the joint-space diagonal (module docs), then armature and friction.
         let hc = &tpl.config.hand;
         let mut damping = vec![0.0f64; mb.ndofs()];
         for (lt, &id) in tpl.links.iter().zip(&self.mb_links).skip(1) {
@@ -545,6 +547,7 @@ impl<'t> Scene<'t> {
         }
         for (j, jt) in tpl.joints.iter().enumerate() {
             mb.armature_mut()[self.dofs[j]] = jt.armature as f32;
+            mb.frictions_mut()[self.dofs[j]] = jt.friction as f32;
         }
     }
 

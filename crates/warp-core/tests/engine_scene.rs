@@ -1,5 +1,5 @@
 //! The static scene and the hand in free space: settling on the table, spawn height, hand–table
-//! filtering, joint tracking, coupled joints, and agreement of the simulated multibody with the hand
+//! filtering, joint tracking, coupled joints, joint friction, and agreement of the simulated multibody with the hand
 //! model's own forward kinematics.
 
 mod engine_common;
@@ -165,6 +165,34 @@ fn the_hand_tracks_wrist_and_finger_targets_in_free_space() {
             );
         }
     }
+}
+
+/// Mean excursion of the finger joints (6..) from their reset positions over a free-space replay's control steps.
+fn finger_excursion(config: &str) -> f64 {
+    let mut e = engine(config);
+    let id = register_box(&mut e, "box", [0.02, 0.02, 0.02]);
+    let (reset, plan) = free_space_plan();
+    let t = record_one(&e, episode(id, reset, plan)).trace.unwrap();
+    let q0 = t.joint_pos[0];
+    let sum: f64 = t
+        .joint_pos
+        .iter()
+        .flat_map(|q| (6..NUM_JOINTS).map(move |j| (q[j] - q0[j]).abs()))
+        .sum();
+    sum / (t.joint_pos.len() * (NUM_JOINTS - 6)) as f64
+}
+
+#[test]
+fn finger_joint_friction_holds_a_drive_weaker_than_itself() {
+    // A 0.05 N·m drive closes the free fingers; dry joint friction well above it (which must also take the
+    // wrist's inertial loads: 0.1 N·m does not) holds them where they are, and 0.04 N·m only slows them.
+    let free = finger_excursion(r#"{"hand_model": {"finger_drive": {"max_force": 0.05}}}"#);
+    let held = finger_excursion(r#"{"hand_model": {"finger_drive": {"max_force": 0.05, "friction": 0.3}}}"#);
+    let slowed = finger_excursion(r#"{"hand_model": {"finger_drive": {"max_force": 0.05, "friction": 0.04}}}"#);
+    println!("finger excursion: free {free:.4}, friction 0.04 {slowed:.4}, friction 0.3 {held:.4} rad");
+    assert!(free > 0.3, "free fingers moved {free} rad");
+    assert!(held < 0.01, "fingers under friction moved {held} rad");
+    assert!(slowed > held && slowed < free, "{slowed} not between {held} and {free}");
 }
 
 #[test]

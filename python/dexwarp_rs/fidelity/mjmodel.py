@@ -41,6 +41,8 @@ MuJoCo port of the challenge task needed to be stable):
   hinges it is configuration dependent but < 0.1 % of the drive damping. Joint damping is integrated
   implicitly, where per-body forces would need an explicit per-step loop.
 * Armature: the description's per-joint armature, unchanged (rapier-notes R8: the same in both engines).
+* Joint friction: the description's dry friction per joint as MuJoCo's ``frictionloss`` (rapier's
+  ``Multibody::frictions`` is modelled on it: the same bound in both engines).
 * Colliders: hull points → one mesh asset per hull (MuJoCo collides with the convex hull of a mesh's
   vertices). The hand's hulls arrive already simplified by the engine, so ``maxhullvert`` stays unlimited
   and the hull is the engine's; boxes, capsules (along z in both engines) and spheres map to MuJoCo
@@ -292,6 +294,7 @@ class HandJoint:
     damping: float
     max_force: float
     armature: float
+    friction: float
     action: int | None  # command index driving this joint, or None when coupled
     coupled_to: int | None  # index of the driving joint
     ratio: float
@@ -354,6 +357,7 @@ class HandSpec:
                 "damping",
                 "max_force",
                 "armature",
+                "friction",
                 "command",
             ):
                 if key not in j:
@@ -388,7 +392,7 @@ class HandSpec:
                 raise ValueError(f"{where}: lower {lower} > upper {upper}")
             if not isinstance(j["limited"], bool):
                 raise ValueError(f"{where}.limited: expected true/false, got {j['limited']!r}")
-            for key in ("stiffness", "damping", "max_force", "armature"):
+            for key in ("stiffness", "damping", "max_force", "armature", "friction"):
                 v = float(j[key])
                 if not (v >= 0 and math.isfinite(v)):
                     raise ValueError(f"{where}.{key}: expected a finite value >= 0, got {j[key]!r}")
@@ -408,6 +412,7 @@ class HandSpec:
                     damping=float(j["damping"]),
                     max_force=float(j["max_force"]),
                     armature=float(j["armature"]),
+                    friction=float(j["friction"]),
                     action=action,
                     coupled_to=coupled,
                     ratio=ratio,
@@ -666,6 +671,7 @@ def build_spec(
                 type=mujoco.mjtJoint.mjJNT_SLIDE if j.kind == "prismatic" else mujoco.mjtJoint.mjJNT_HINGE,
                 axis=j.axis,
                 armature=j.armature,
+                frictionloss=j.friction,
                 limited=mujoco.mjtLimited.mjLIMITED_TRUE if j.limited else mujoco.mjtLimited.mjLIMITED_FALSE,
                 range=[j.lower, j.upper] if j.limited else [0.0, 0.0],
             )
