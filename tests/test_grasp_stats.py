@@ -94,6 +94,16 @@ def test_reproduces_isaac_physx_section_4_figures():
     )
     late_3d = np.linalg.norm(p_h[:, 69] - p_h[:, 40], axis=-1) >= 0.02
     assert stats["late_slip_share_3d"] == pytest.approx(late_3d.mean())
+    # The closure (frames 20 → 34): Isaac moves the object a median 9.3 mm, 70% of its driven fingers are stopped
+    # short at the grasp frame, and a tenth of the fingers that follow a moving target run ahead of it.
+    assert round(stats["closure_shift_20_34_mm"], 1) == 9.3
+    assert stats["closure_shift_20_34_mm"] == pytest.approx(
+        1e3 * np.median(np.linalg.norm(p[:, 34] - p[:, 20], axis=-1)), rel=1e-9
+    )
+    assert round(stats["fingers_stopped_34_share"], 2) == 0.70
+    assert stats["fingers_stopped_34_share"] == pytest.approx((gap[:, 34] > 0.01).mean())
+    assert round(stats["closure_overshoot_share"], 2) == 0.10
+    assert [round(x, 2) for x in stats["closure_lead_rad_p10_p90"]] == [-0.24, 0.05]
 
 
 # --- synthetic states with known answers -----------------------------------------------------------------------------
@@ -168,6 +178,57 @@ def test_finger_gap_median_and_in_contact_mean():
     stats = gs.summarize(ep)
     assert stats["in_contact_gap_34_rad"] == pytest.approx(np.mean([0.2, 0.1, 0.3, 0.02]))
     assert stats["finger_gap_34_pooled_rad"] == pytest.approx(np.median(gaps))
+
+
+def test_closure_shift_stopped_fingers_and_lead_over_moving_targets():
+    s = static_states(2)
+    c, g = gs.CLOSURE_FRAME, gs.GRASP_FRAME
+    s["obj_pos"][0, c + 1 :] += (0.003, 0.004, 0.0)  # moved 5 mm during the closure
+    driven = ISAAC_TARGET_DOF[6:]
+    ramp = np.clip(np.arange(gs.FRAMES) - c, 0, 10) * 0.1  # 0.1 rad per frame over frames c+1 .. c+10
+    s["target"][:, :, 6:] = ramp[None, :, None]
+    s["target"][:, :, 6 + 5] = 1.0 - ramp[None, :]  # the last finger opens
+    s["dof_pos"][:, :, driven] = s["target"][:, :, 6:]
+    s["dof_pos"][0, c + 2 : c + 4, driven[0]] += 0.08  # ahead of its closing target for two frames
+    s["dof_pos"][0, c + 5, driven[1]] -= 0.2  # behind it once (a contact)
+    s["dof_pos"][1, c + 3, driven[5]] -= 0.06  # ahead of its opening target once
+    gaps_g = np.array([0.2, 0.0, 0.0, 0.0, 0.02, 0.0])
+    s["dof_pos"][0, g, driven] = s["target"][0, g, 6:] - gaps_g  # at the grasp frame, two fingers stopped short
+    ep = gs.per_episode(s)
+    assert ep["closure_shift_mm"] == pytest.approx([5.0, 0.0])
+    assert ep["fingers_stopped_34"] == pytest.approx([2 / 6, 0.0])
+    lead = ep["closure_lead_rad"]
+    assert lead.shape == (2, g - c, 6)
+    moving = np.isfinite(lead)
+    assert moving.sum() == 2 * 10 * 6  # frames c+1 .. c+10, every finger, both episodes; the rest NaN
+    stats = gs.summarize(ep)
+    assert stats["closure_shift_20_34_mm"] == pytest.approx(2.5)
+    assert stats["fingers_stopped_34_share"] == pytest.approx(1 / 6)
+    assert stats["closure_overshoot_share"] == pytest.approx(3 / 120)  # 0.08, 0.08 and the opening 0.06
+    expected = np.zeros(120)
+    expected[:4] = [0.08, 0.08, -0.2, 0.06]
+    assert stats["closure_lead_rad_p10_p90"] == pytest.approx(list(np.percentile(expected, [10, 90])))
+
+
+def test_object_in_hand_difference_is_measured_in_the_hand_frame():
+    a = static_states(1)
+    hand_r = Rotation.from_rotvec([0.0, 0.0, np.pi / 2]).as_matrix()
+    set_hand(a, slice(None), [0.0, 0.0, 0.7], hand_r)
+    b = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in a.items()}
+    # b's object sits 3 mm further along the hand's x axis and turned 10° about the hand's z axis
+    b["obj_pos"][0, gs.GRASP_FRAME] += hand_r @ [0.003, 0.0, 0.0]
+    set_object(
+        b,
+        gs.GRASP_FRAME,
+        b["obj_pos"][0, gs.GRASP_FRAME],
+        hand_r @ Rotation.from_rotvec([0, 0, np.radians(10)]).as_matrix(),
+    )
+    set_object(a, gs.GRASP_FRAME, a["obj_pos"][0, gs.GRASP_FRAME], hand_r)
+    d = gs.object_in_hand_difference(a, b)
+    assert d["position_mm"] == pytest.approx([3.0])
+    assert d["angle_deg"] == pytest.approx([10.0])
+    with pytest.raises(ValueError, match="episodes"):
+        gs.object_in_hand_difference(a, static_states(2))
 
 
 def test_nan_episode_is_not_held_and_is_left_out_of_medians_and_shares():

@@ -310,6 +310,11 @@ def test_replay_saves_states_in_isaacs_layout_and_reports_the_comparison(tmp_pat
     assert gs_rep["pairs"] == 2
     assert json.dumps(gs_rep["dexwarp"]) == json.dumps(grasp_stats.grasp_stats(mine))
     assert json.dumps(gs_rep["isaac"]) == json.dumps(grasp_stats.grasp_stats(theirs))
+    apart = grasp_stats.object_in_hand_difference(mine, theirs)
+    vs = gs_rep["object_in_hand_34_vs_isaac"]
+    assert vs["episodes"] == 2
+    assert vs["position_mm"] == pytest.approx(np.median(apart["position_mm"]))
+    assert vs["angle_deg"] == pytest.approx(np.median(apart["angle_deg"]))
     lab = report["labels"]
     succ = np.array([e["success"] for e in report["episodes"]])
     isaac_ok = np.array([e["isaac_label"] == "success" for e in report["episodes"]])

@@ -25,6 +25,13 @@ Definitions (``isaac-physx.md`` §4). Frames: grasp G = 34 (the lift starts afte
   episodes (frame G over all episodes, later frames over the held ones, as §4); also the median pooled over all
   6 × N values at G, and at G the mean over the in-contact fingers (gap > 0.01 rad) per episode, median over
   episodes (episodes with no such finger are left out).
+* closure (frames C = 20 → G, where the demos close the fingers): the object's world displacement
+  |p_obj[G] − p_obj[C]| in mm; the share of the 6 driven fingers stopped short at G (gap > 0.01 rad), mean over
+  episodes; and how the fingers follow their moving targets: at every frame C < f ≤ G where a driven finger's
+  target moved by > 0.05 rad, its lead (q − target) along the target's motion (> 0: ahead of it, < 0: behind,
+  stopped by a contact or lagging), pooled p10 / p90 and the share ahead by > 0.05 rad.
+* the object in the hand at G, one engine against another on the same episodes (``object_in_hand_difference``):
+  |p_h,a − p_h,b| in mm and the angle of R_h,aᵀ R_h,b in degrees.
 
 Medians and shares skip NaN (a diverged engine episode is NaN from its divergence on, and is never "held").
 
@@ -51,6 +58,9 @@ GAP_FRAMES = (34, 35, 40, 50, 60, 69)
 HELD_DROP_M = 0.2
 LATE_SLIP_M = 0.02
 IN_CONTACT_GAP_RAD = 0.01
+CLOSURE_FRAME = 20  # the closure window C → G: the demos close their fingers from frame ≈ 25 on
+CLOSURE_MOTION_RAD = 0.05  # a target that moved more than this in one frame is a moving target
+CLOSURE_LEAD_RAD = 0.05  # a finger this far ahead of its moving target overshoots it
 HAND_ROOT = (0.0, 0.0, 0.6)
 NUM_DOFS = NUM_JOINTS
 NUM_TARGETS = NUM_COMMANDS
@@ -227,15 +237,56 @@ def per_episode(states: Mapping[str, Any], hand_root: Sequence[float] = HAND_ROO
         for f in GAP_FRAMES:
             out[f"gap_rad_{f}"] = _nanmedian_rows(gap[:, f])
         out["gap_pooled_rad_34"] = gap_g  # (N, 6): pooled over episodes and fingers in ``summarize``
+        c = CLOSURE_FRAME
+        out["closure_shift_mm"] = 1e3 * np.linalg.norm(s["obj_pos"][:, g] - s["obj_pos"][:, c], axis=-1)
+        stopped = contact.mean(axis=1)
+        stopped[~np.all(np.isfinite(gap_g), axis=1)] = np.nan
+        out["fingers_stopped_34"] = stopped
+        out["closure_lead_rad"] = closure_lead(s)  # (N, G − C, 6), NaN where the target did not move
     return out
 
 
-def _median(v: np.ndarray, mask: np.ndarray | None = None) -> float | None:
+def closure_lead(states: Mapping[str, np.ndarray]) -> np.ndarray:
+    """(N, G − C, 6) lead of the driven fingers over their moving targets at frames C + 1 … G (module docs):
+    (q − target) · sign(Δtarget), NaN where the target moved by ≤ CLOSURE_MOTION_RAD in that frame."""
+    target = np.asarray(states["target"], dtype=np.float64)[..., NUM_WRIST:]
+    q = np.asarray(states["dof_pos"], dtype=np.float64)[..., np.asarray(states["target_dof"])[NUM_WRIST:]]
+    c, g = CLOSURE_FRAME, GRASP_FRAME
+    step = target[:, c + 1 : g + 1] - target[:, c:g]
+    lead = (q[:, c + 1 : g + 1] - target[:, c + 1 : g + 1]) * np.sign(step)
+    return np.where(np.abs(step) > CLOSURE_MOTION_RAD, lead, np.nan)
+
+
+def object_in_hand_difference(
+    a: Mapping[str, Any], b: Mapping[str, Any], frame: int = GRASP_FRAME, hand_root: Sequence[float] = HAND_ROOT
+) -> dict[str, np.ndarray]:
+    """Per episode, how far apart two states dicts of the same episodes (same order) put the object in the hand
+    at ``frame``: ``position_mm`` |p_h,a − p_h,b| and ``angle_deg`` of R_h,aᵀ R_h,b (NaN where either is not
+    finite)."""
+    pa, ra = object_in_hand(check_states(a, "a"), hand_root)
+    pb, rb = object_in_hand(check_states(b, "b"), hand_root)
+    if pa.shape != pb.shape:
+        raise ValueError(f"object_in_hand_difference: {pa.shape[0]} episodes against {pb.shape[0]}")
+    with np.errstate(invalid="ignore"):
+        return {
+            "position_mm": 1e3 * np.linalg.norm(pa[:, frame] - pb[:, frame], axis=-1),
+            "angle_deg": np.degrees(rotation_angle(np.swapaxes(ra[:, frame], -1, -2) @ rb[:, frame])),
+        }
+
+
+def finite_median(v: np.ndarray, mask: np.ndarray | None = None) -> float | None:
+    """The median of the finite values of ``v`` (where ``mask``), None when there are none."""
     v = np.asarray(v, dtype=np.float64)
     if mask is not None:
         v = v[mask]
     v = v[np.isfinite(v)]
     return float(np.median(v)) if v.size else None
+
+
+def _mean(v: np.ndarray) -> float | None:
+    v = np.asarray(v, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    return float(np.mean(v)) if v.size else None
 
 
 def _quantiles(v: np.ndarray, mask: np.ndarray | None = None) -> list[float] | None:
@@ -262,22 +313,27 @@ def summarize(ep: Mapping[str, np.ndarray]) -> dict[str, Any]:
     out: dict[str, Any] = {
         "episodes": int(held.size),
         "held": int(held.sum()),
-        "rotation_34_40_deg": _median(ep["rotation_deg"], held),
+        "rotation_34_40_deg": finite_median(ep["rotation_deg"], held),
         "rotation_34_40_deg_p10_p90": _quantiles(ep["rotation_deg"], held),
-        "rotation_in_hand_34_40_deg": _median(ep["rotation_in_hand_deg"], held),
-        "rotation_34_69_deg": _median(ep["rotation_to_end_deg"], held),
-        "slip_in_hand_34_40_mm": _median(ep["slip_mm"], held),
+        "rotation_in_hand_34_40_deg": finite_median(ep["rotation_in_hand_deg"], held),
+        "rotation_34_69_deg": finite_median(ep["rotation_to_end_deg"], held),
+        "slip_in_hand_34_40_mm": finite_median(ep["slip_mm"], held),
         "slip_in_hand_34_40_mm_p10_p90": _quantiles(ep["slip_mm"], held),
-        "rel_z_34_40_mm": _median(ep["rel_z_slip_mm"], held),
+        "rel_z_34_40_mm": finite_median(ep["rel_z_slip_mm"], held),
         "late_slip_share": late_z,
         "late_slip_share_3d": late_3d,
         "late_slip_episodes": n_late,
-        "finger_gap_34_rad": _median(ep[f"gap_rad_{GRASP_FRAME}"]),
-        "finger_gap_34_pooled_rad": _median(pooled.reshape(-1)),
-        "in_contact_gap_34_rad": _median(ep["gap_in_contact_rad"]),
+        "finger_gap_34_rad": finite_median(ep[f"gap_rad_{GRASP_FRAME}"]),
+        "finger_gap_34_pooled_rad": finite_median(pooled.reshape(-1)),
+        "in_contact_gap_34_rad": finite_median(ep["gap_in_contact_rad"]),
         "in_contact_gap_34_rad_p10_p90": _quantiles(ep["gap_in_contact_rad"]),
-        "finger_gap_held_rad": {str(f): _median(ep[f"gap_rad_{f}"], held) for f in GAP_FRAMES},
-        "closing_rise_0_34_mm": _median(ep["closing_rise_mm"]),
+        "finger_gap_held_rad": {str(f): finite_median(ep[f"gap_rad_{f}"], held) for f in GAP_FRAMES},
+        "closing_rise_0_34_mm": finite_median(ep["closing_rise_mm"]),
+        "closure_shift_20_34_mm": finite_median(ep["closure_shift_mm"]),
+        "closure_shift_20_34_mm_p10_p90": _quantiles(ep["closure_shift_mm"]),
+        "fingers_stopped_34_share": _mean(ep["fingers_stopped_34"]),
+        "closure_lead_rad_p10_p90": _quantiles(np.asarray(ep["closure_lead_rad"]).reshape(-1)),
+        "closure_overshoot_share": _share(np.asarray(ep["closure_lead_rad"]).reshape(-1), CLOSURE_LEAD_RAD)[0],
     }
     return out
 

@@ -428,6 +428,18 @@ def grasp_comparison(
     if isaac_st is not None:
         isa = grasp_stats.select_pairs(isaac_st, pairs)
         out["isaac"] = grasp_stats.grasp_stats(isa) if len(isa["object"]) else None
+        # the object in the hand at the grasp frame, this engine against Isaac, on the episodes both have
+        both = list(zip(isa["object"].tolist(), isa["traj_index"].tolist()))
+        if both:
+            d = grasp_stats.object_in_hand_difference(grasp_stats.select_pairs(engine_st, both), isa)
+            ok = np.asarray(grasp_stats.select_pairs(engine_st, both)["success"], dtype=bool)
+            out["object_in_hand_34_vs_isaac"] = {
+                "episodes": len(both),
+                "position_mm": grasp_stats.finite_median(d["position_mm"]),
+                "angle_deg": grasp_stats.finite_median(d["angle_deg"]),
+                "position_mm_reproduced": grasp_stats.finite_median(d["position_mm"], ok),
+                "angle_deg_reproduced": grasp_stats.finite_median(d["angle_deg"], ok),
+            }
     return out
 
 
@@ -758,6 +770,9 @@ def print_report(report: dict[str, Any]) -> None:
             ("late_slip_share_3d", "  3-D in the hand (share)", ".2f", 1.0),
             ("finger_gap_34_rad", "finger gap at 34 (rad, median)", ".3f", 1.0),
             ("in_contact_gap_34_rad", "  in-contact fingers (rad)", ".3f", 1.0),
+            ("fingers_stopped_34_share", "fingers stopped short at 34 (share)", ".2f", 1.0),
+            ("closure_shift_20_34_mm", "object moved 20→34 (mm, median)", ".1f", 1.0),
+            ("closure_overshoot_share", "fingers ahead of moving targets (share)", ".3f", 1.0),
         ):
             print(f"    {label:40s} " + "  ".join(f"{_fmt(v[key], spec, scale):>8s}" for _, v in cols))
         print(
@@ -766,6 +781,19 @@ def print_report(report: dict[str, Any]) -> None:
                 "/".join(_fmt(v["finger_gap_held_rad"][str(f)], ".3f") for f in (40, 50, 60, 69)) for _, v in cols
             )
         )
+        print(
+            f"    {'finger lead over moving targets p10/p90':40s} "
+            + "  ".join(
+                "/".join(_fmt(x, "+.3f") for x in (v["closure_lead_rad_p10_p90"] or [None] * 2)) for _, v in cols
+            )
+        )
+        d = gs.get("object_in_hand_34_vs_isaac")
+        if d is not None:
+            print(
+                f"    object in the hand at 34, dexwarp vs Isaac ({d['episodes']}): {_fmt(d['position_mm'], '.1f')} mm, "
+                f"{_fmt(d['angle_deg'], '.1f')} deg (reproduced: {_fmt(d['position_mm_reproduced'], '.1f')} mm, "
+                f"{_fmt(d['angle_deg_reproduced'], '.1f')} deg)"
+            )
     fs = report.get("failure_subsets")
     if fs is not None:
         print(
