@@ -1670,6 +1670,7 @@ mod tests {
                 "child",
                 "command",
                 "damping",
+                "friction",
                 "kind",
                 "limited",
                 "lower",
