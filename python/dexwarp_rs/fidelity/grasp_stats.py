@@ -213,12 +213,13 @@ def per_episode(states: Mapping[str, Any], hand_root: Sequence[float] = HAND_ROO
         drop = rel_z[:, e] - rel_z[:, g]
         gap = finger_gap(s)
         gap_g = gap[:, g]
+        gap_g_ok = np.all(np.isfinite(gap_g), axis=1)
         contact = gap_g > IN_CONTACT_GAP_RAD
         n_contact = contact.sum(axis=1)
         in_contact = np.where(
             n_contact > 0, np.where(contact, gap_g, 0.0).sum(axis=1) / np.maximum(n_contact, 1), np.nan
         )
-        in_contact[~np.all(np.isfinite(gap_g), axis=1)] = np.nan
+        in_contact[~gap_g_ok] = np.nan
         late_z = np.abs(rel_z[:, e] - rel_z[:, st])
         late_3d = np.linalg.norm(p_h[:, e] - p_h[:, st], axis=-1)
         out = {
@@ -239,9 +240,7 @@ def per_episode(states: Mapping[str, Any], hand_root: Sequence[float] = HAND_ROO
         out["gap_pooled_rad_34"] = gap_g  # (N, 6): pooled over episodes and fingers in ``summarize``
         c = CLOSURE_FRAME
         out["closure_shift_mm"] = 1e3 * np.linalg.norm(s["obj_pos"][:, g] - s["obj_pos"][:, c], axis=-1)
-        stopped = contact.mean(axis=1)
-        stopped[~np.all(np.isfinite(gap_g), axis=1)] = np.nan
-        out["fingers_stopped_34"] = stopped
+        out["fingers_stopped_34"] = np.where(gap_g_ok, contact.mean(axis=1), np.nan)
         out["closure_lead_rad"] = closure_lead(s)  # (N, G − C, 6), NaN where the target did not move
     return out
 
@@ -250,10 +249,9 @@ def closure_lead(states: Mapping[str, np.ndarray]) -> np.ndarray:
     """(N, G − C, 6) lead of the driven fingers over their moving targets at frames C + 1 … G (module docs):
     (q − target) · sign(Δtarget), NaN where the target moved by ≤ CLOSURE_MOTION_RAD in that frame."""
     target = np.asarray(states["target"], dtype=np.float64)[..., NUM_WRIST:]
-    q = np.asarray(states["dof_pos"], dtype=np.float64)[..., np.asarray(states["target_dof"])[NUM_WRIST:]]
     c, g = CLOSURE_FRAME, GRASP_FRAME
     step = target[:, c + 1 : g + 1] - target[:, c:g]
-    lead = (q[:, c + 1 : g + 1] - target[:, c + 1 : g + 1]) * np.sign(step)
+    lead = -finger_gap(states)[:, c + 1 : g + 1] * np.sign(step)  # the gap is target − q
     return np.where(np.abs(step) > CLOSURE_MOTION_RAD, lead, np.nan)
 
 

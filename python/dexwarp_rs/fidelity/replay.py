@@ -431,8 +431,9 @@ def grasp_comparison(
         # the object in the hand at the grasp frame, this engine against Isaac, on the episodes both have
         both = list(zip(isa["object"].tolist(), isa["traj_index"].tolist()))
         if both:
-            d = grasp_stats.object_in_hand_difference(grasp_stats.select_pairs(engine_st, both), isa)
-            ok = np.asarray(grasp_stats.select_pairs(engine_st, both)["success"], dtype=bool)
+            mine = grasp_stats.select_pairs(engine_st, both)
+            d = grasp_stats.object_in_hand_difference(mine, isa)
+            ok = np.asarray(mine["success"], dtype=bool)
             out["object_in_hand_34_vs_isaac"] = {
                 "episodes": len(both),
                 "position_mm": grasp_stats.finite_median(d["position_mm"]),
