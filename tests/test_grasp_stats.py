@@ -104,6 +104,16 @@ def test_reproduces_isaac_physx_section_4_figures():
     assert stats["fingers_stopped_34_share"] == pytest.approx((gap[:, 34] > 0.01).mean())
     assert round(stats["closure_overshoot_share"], 2) == 0.10
     assert [round(x, 2) for x in stats["closure_lead_rad_p10_p90"]] == [-0.24, 0.05]
+    # The wrist's yield (isaac-physx.md §4): at the grasp frame the squeeze turns the hand 0.036 rad off its target
+    # and pushes it up 1.3 mm; during the lift the per-trajectory median is 0.012 rad.
+    assert round(stats["wrist_rotation_error_34_rad"], 3) == 0.036
+    assert [round(x, 3) for x in stats["wrist_rotation_error_34_rad_p10_p90"]] == [0.009, 0.125]
+    assert round(stats["wrist_z_error_34_mm"], 1) == 1.3
+    assert round(stats["wrist_rotation_error_lift_rad"], 3) == 0.012
+    hand_target_r = Rotation.from_euler("XYZ", tg[:, 34, 3:6].astype(float)).as_matrix()
+    off = Rotation.from_matrix(np.swapaxes(hand_r[:, 34], -1, -2) @ hand_target_r).magnitude()
+    assert stats["wrist_rotation_error_34_rad"] == pytest.approx(np.median(off), rel=1e-5)
+    assert stats["wrist_z_error_34_mm"] == pytest.approx(1e3 * np.median(q[:, 34, 2] - tg[:, 34, 2]), rel=1e-5)
 
 
 # --- synthetic states with known answers -----------------------------------------------------------------------------
@@ -208,6 +218,26 @@ def test_closure_shift_stopped_fingers_and_lead_over_moving_targets():
     expected = np.zeros(120)
     expected[:4] = [0.08, 0.08, -0.2, 0.06]
     assert stats["closure_lead_rad_p10_p90"] == pytest.approx(list(np.percentile(expected, [10, 90])))
+
+
+def test_wrist_yield_is_the_hand_base_off_its_target():
+    s = static_states(2)
+    g, st = gs.GRASP_FRAME, gs.SETTLE_FRAME
+    s["target"][:, :, 3:6] = (0.2, -0.1, 0.3)  # a turned hand that follows its target everywhere ...
+    s["dof_pos"][:, :, 3:6] = (0.2, -0.1, 0.3)
+    off = Rotation.from_euler("XYZ", (0.2, -0.1, 0.3)) * Rotation.from_rotvec([0.0, 0.03, 0.04])
+    s["dof_pos"][0, g, 3:6] = off.as_euler("XYZ")  # ... but at the grasp frame, 0.05 rad off it
+    s["dof_pos"][0, g, 2] = 0.002  # and pushed up 2 mm
+    s["target"][1, g, 2] = 0.001  # the other sits 1 mm below its target
+    s["target"][:, st:, 5] += 2 * np.pi  # an Euler jump of the target is no error
+    s["dof_pos"][1, st + 3 :, 3] += 0.01  # during the lift, 0.01 rad off in 27 of its 30 frames
+    ep = gs.per_episode(s)
+    assert ep["wrist_rotation_error_34_rad"] == pytest.approx([0.05, 0.0], abs=1e-9)
+    assert ep["wrist_z_error_34_mm"] == pytest.approx([2.0, -1.0])
+    assert ep["wrist_rotation_error_lift_rad"] == pytest.approx([0.0, 0.01], abs=1e-9)
+    stats = gs.summarize(ep)
+    assert stats["wrist_rotation_error_34_rad"] == pytest.approx(0.025)
+    assert stats["wrist_z_error_34_mm"] == pytest.approx(0.5)
 
 
 def test_object_in_hand_difference_is_measured_in_the_hand_frame():

@@ -2,6 +2,7 @@
 
 import copy
 import csv
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -11,11 +12,12 @@ import torch
 
 from _support import absolute_paths, write_test_demo
 from dexwarp_rs.core import paths
-from dexwarp_rs.core.config import EncoderConfig, PolicyConfig, PPOConfig, PretrainConfig, RunConfig
+from dexwarp_rs.core.config import ConfigError, EncoderConfig, PolicyConfig, PPOConfig, PretrainConfig, RunConfig
 from dexwarp_rs.data.episodes import episode_reward, episode_schedule, held_out_split, load_training_data
 from dexwarp_rs.learn import train
 from dexwarp_rs.learn.checkpoint import CHECKPOINT_FILE, demo_from_record, load_checkpoint, recorded_file
 from dexwarp_rs.learn.encoder import pretrain, save_encoder
+from dexwarp_rs.learn.policy import WarpPolicy
 from dexwarp_rs.learn.train import CSV_FIELDS, Trainer, _cli_config
 
 torch.set_num_threads(1)
@@ -200,6 +202,32 @@ def test_resume_continues_exactly(full_run, tmp_path, encoder_path):
     for a, b in zip(history, history_full[2:]):
         assert {k: v for k, v in a.items() if k not in TIMING} == {k: v for k, v in b.items() if k not in TIMING}
     assert _rows(tmp_path / "metrics.csv") == _rows(out_full / "metrics.csv")
+
+
+def test_falling_sigma_is_scheduled_not_learned(tmp_path, encoder_path):
+    cfg = tiny_config(tmp_path, encoder_path, 3)
+    cfg.policy = dataclasses.replace(cfg.policy, init_sigma=0.4, sigma_final=0.1, sigma_decay_iterations=2)
+    trainer = Trainer(cfg.validate(), progress=False)
+    assert not any(p is trainer.policy.log_std for p in trainer.ppo.params)
+    history = trainer.run()
+    # log σ falls linearly: 0.4, their geometric mean 0.2, then 0.1 from iteration 2 on
+    assert [m["sigma_mean"] for m in history] == pytest.approx([0.4, 0.2, 0.1], rel=1e-6)
+    assert trainer.policy.scheduled_sigma(50) == pytest.approx(0.1)
+    assert WarpPolicy(PolicyConfig(hidden_sizes=(8,), projection_dim=4), 8).scheduled_sigma(3) is None
+
+
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        ({"sigma_final": 0.1}, "sigma_decay_iterations >= 1"),
+        ({"sigma_final": -0.1, "sigma_decay_iterations": 5}, "policy.sigma_final must be >= 0"),
+        ({"sigma_final": float("nan"), "sigma_decay_iterations": 5}, "policy.sigma_final must be >= 0"),
+        ({"sigma_decay_iterations": -1}, "sigma_decay_iterations"),
+    ],
+)
+def test_sigma_schedule_config_errors_name_the_field(fields, message):
+    with pytest.raises(ConfigError, match=message):
+        PolicyConfig(**fields).validate()
 
 
 def test_resume_refuses_another_encoder(full_run):

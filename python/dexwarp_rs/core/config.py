@@ -131,6 +131,12 @@ class PolicyConfig:
     # loss, weighted c_v = 2, cannot reshape the features the actor reads.
     shared_projection: bool = False
     init_sigma: float = INIT_SIGMA
+    # A falling σ instead of a learned one (0 = learned, method.md §4): σ is then not a trained parameter but
+    # falls log-linearly from init_sigma at iteration 0 to sigma_final at sigma_decay_iterations and stays there,
+    # so exploration narrows as the policy's mean improves (the learned σ barely moves in 300 iterations,
+    # docs/results.md).
+    sigma_final: float = 0.0
+    sigma_decay_iterations: int = 0
     # ε inside log(1 − tanh(ã)² + ε) of the tanh Jacobian (the value used by cleanrl's SAC).
     tanh_eps: float = 1e-6
     # Orthogonal init gains (cleanrl ppo_continuous_action): √2 hidden, 0.01 actor head, 1.0 critic head.
@@ -145,6 +151,11 @@ class PolicyConfig:
             raise ConfigError(f"policy.activation: {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
         _positive_int(self, "projection_dim")
         _positive_float(self, "init_sigma")
+        if not (math.isfinite(self.sigma_final) and self.sigma_final >= 0.0):
+            raise ConfigError(f"policy.sigma_final must be >= 0 (0 = a learned σ), got {self.sigma_final!r}")
+        _nonneg_int(self, "sigma_decay_iterations")
+        if self.sigma_final > 0.0 and self.sigma_decay_iterations == 0:
+            raise ConfigError("policy.sigma_final > 0 needs policy.sigma_decay_iterations >= 1")
         _positive_float(self, "tanh_eps")
         for name in ("hidden_gain", "actor_head_gain", "critic_head_gain", "projection_gain"):
             _positive_float(self, name)

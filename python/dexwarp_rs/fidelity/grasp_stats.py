@@ -30,6 +30,10 @@ Definitions (``isaac-physx.md`` §4). Frames: grasp G = 34 (the lift starts afte
   episodes; and how the fingers follow their moving targets: at every frame C < f ≤ G where a driven finger's
   target moved by > 0.05 rad, its lead (q − target) along the target's motion (> 0: ahead of it, < 0: behind,
   stopped by a contact or lagging), pooled p10 / p90 and the share ahead by > 0.05 rad.
+* the wrist's yield (the hand pushed off its target by the squeeze): at G, the angle between R(q[3:6]) and
+  R(target[3:6]) in rad and the height error q[2] − target[2] in mm (> 0: the hand is pushed up, the object
+  pressed onto the table); during the lift, each episode's median of that angle over frames S … E (isaac-physx.md
+  §4's wrist errors).
 * the object in the hand at G, one engine against another on the same episodes (``object_in_hand_difference``):
   |p_h,a − p_h,b| in mm and the angle of R_h,aᵀ R_h,b in degrees.
 
@@ -242,7 +246,18 @@ def per_episode(states: Mapping[str, Any], hand_root: Sequence[float] = HAND_ROO
         out["closure_shift_mm"] = 1e3 * np.linalg.norm(s["obj_pos"][:, g] - s["obj_pos"][:, c], axis=-1)
         out["fingers_stopped_34"] = np.where(gap_g_ok, contact.mean(axis=1), np.nan)
         out["closure_lead_rad"] = closure_lead(s)  # (N, G − C, 6), NaN where the target did not move
+        wrist_angle = wrist_rotation_error(s)
+        out["wrist_rotation_error_34_rad"] = wrist_angle[:, g]
+        out["wrist_z_error_34_mm"] = 1e3 * (s["dof_pos"][:, g, 2] - s["target"][:, g, 2])
+        out["wrist_rotation_error_lift_rad"] = np.median(wrist_angle[:, st : e + 1], axis=1)  # NaN if one is
     return out
+
+
+def wrist_rotation_error(states: Mapping[str, np.ndarray]) -> np.ndarray:
+    """(N, T) angle between the hand base's rotation and its target's, R(q[3:6]) against R(target[3:6]), rad."""
+    r = euler_xyz_to_matrix(np.asarray(states["dof_pos"])[..., 3:6])
+    r_target = euler_xyz_to_matrix(np.asarray(states["target"])[..., 3:6])
+    return rotation_angle(np.swapaxes(r, -1, -2) @ r_target)
 
 
 def closure_lead(states: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -332,6 +347,11 @@ def summarize(ep: Mapping[str, np.ndarray]) -> dict[str, Any]:
         "fingers_stopped_34_share": _mean(ep["fingers_stopped_34"]),
         "closure_lead_rad_p10_p90": _quantiles(np.asarray(ep["closure_lead_rad"]).reshape(-1)),
         "closure_overshoot_share": _share(np.asarray(ep["closure_lead_rad"]).reshape(-1), CLOSURE_LEAD_RAD)[0],
+        "wrist_rotation_error_34_rad": finite_median(ep["wrist_rotation_error_34_rad"]),
+        "wrist_rotation_error_34_rad_p10_p90": _quantiles(ep["wrist_rotation_error_34_rad"]),
+        "wrist_z_error_34_mm": finite_median(ep["wrist_z_error_34_mm"]),
+        "wrist_z_error_34_mm_p10_p90": _quantiles(ep["wrist_z_error_34_mm"]),
+        "wrist_rotation_error_lift_rad": finite_median(ep["wrist_rotation_error_lift_rad"], held),
     }
     return out
 

@@ -774,6 +774,9 @@ def print_report(report: dict[str, Any]) -> None:
             ("fingers_stopped_34_share", "fingers stopped short at 34 (share)", ".2f", 1.0),
             ("closure_shift_20_34_mm", "object moved 20→34 (mm, median)", ".1f", 1.0),
             ("closure_overshoot_share", "fingers ahead of moving targets (share)", ".3f", 1.0),
+            ("wrist_rotation_error_34_rad", "wrist off its target at 34 (rad)", ".4f", 1.0),
+            ("wrist_z_error_34_mm", "  wrist pushed up at 34 (mm)", "+.2f", 1.0),
+            ("wrist_rotation_error_lift_rad", "  wrist off its target 40→69 (rad, held)", ".4f", 1.0),
         ):
             print(f"    {label:40s} " + "  ".join(f"{_fmt(v[key], spec, scale):>8s}" for _, v in cols))
         print(

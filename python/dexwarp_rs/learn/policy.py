@@ -90,6 +90,22 @@ class WarpPolicy(nn.Module):
         self.actor = _mlp(n_in, cfg.hidden_sizes, action_dim, cfg.activation, cfg.hidden_gain, cfg.actor_head_gain)
         self.critic = _mlp(n_in, cfg.hidden_sizes, 1, cfg.activation, cfg.hidden_gain, cfg.critic_head_gain)
         self.log_std = nn.Parameter(torch.full((action_dim,), math.log(cfg.init_sigma)))
+        if cfg.sigma_final > 0.0:  # scheduled, not trained: PPO leaves parameters without grad out
+            self.log_std.requires_grad_(False)
+
+    def scheduled_sigma(self, iteration: int) -> float | None:
+        """σ for the batch of `iteration` (iterations done so far) under policy.sigma_final, None when σ is
+        learned: log σ falls linearly from log init_sigma to log sigma_final over sigma_decay_iterations."""
+        cfg = self.cfg
+        if cfg.sigma_final <= 0.0:
+            return None
+        frac = min(max(iteration, 0), cfg.sigma_decay_iterations) / cfg.sigma_decay_iterations
+        return math.exp((1.0 - frac) * math.log(cfg.init_sigma) + frac * math.log(cfg.sigma_final))
+
+    @torch.no_grad()
+    def set_sigma(self, sigma: float) -> None:
+        """Set every action dimension's σ (the scheduled σ; a learned one is left to the optimiser)."""
+        self.log_std.fill_(math.log(sigma))
 
     # -- the two networks ------------------------------------------------------------------------
     def _check(self, pose: torch.Tensor, embedding: torch.Tensor) -> None:

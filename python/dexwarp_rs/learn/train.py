@@ -345,6 +345,9 @@ class Trainer:
         t1 = time.perf_counter()
         pose = torch.as_tensor(observed.pose, dtype=torch.get_default_dtype()).to(self.device)
         emb = self.embed(episodes).to(self.device, pose.dtype)
+        sigma = self.policy.scheduled_sigma(self.iteration)
+        if sigma is not None:
+            self.policy.set_sigma(sigma)
         sample = self.policy.act(pose, emb, generator=self.action_generator)
         t2 = time.perf_counter()
         result = replay(
