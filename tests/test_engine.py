@@ -205,13 +205,13 @@ def test_default_task_config_lists_every_section_and_profiles_differ():
     }
     assert phys["object"]["default_mass"] == 0.02 and phys["object"]["default_friction"] == 20.0
     assert not phys["quirks"]["friction_first_piece_only"] and chal["quirks"]["friction_first_piece_only"]
-    # the quirks differ, and challenge's surface contacts (task.rs SURFACE_*): 600 Hz contacts, 20 N·m fingers;
+    # the quirks differ, and challenge's surface contacts (task.rs SURFACE_*): 600 Hz contacts, 1 N·m fingers;
     # both arm the fingers (rapier needs it, task.rs FINGER_ARMATURE)
     assert {k for k in phys if phys[k] != chal[k]} == {"profile", "quirks", "contact", "hand_model"}
     diff = {k: (phys["contact"][k], v) for k, v in chal["contact"].items() if phys["contact"][k] != v}
     assert diff == {"natural_frequency": (120.0, 600.0), "static_natural_frequency": (120.0, 600.0)}
     pf, cf = phys["hand_model"].pop("finger_drive"), chal["hand_model"].pop("finger_drive")
-    assert phys["hand_model"] == chal["hand_model"] and (pf["max_force"], cf["max_force"]) == (500.0, 20.0)
+    assert phys["hand_model"] == chal["hand_model"] and (pf["max_force"], cf["max_force"]) == (500.0, 1.0)
     assert {k: v for k, v in pf.items() if k != "max_force"} == {k: v for k, v in cf.items() if k != "max_force"}
     assert pf["armature"] > 0
     assert phys["contact"]["friction_in_bias_pass"] and phys["contact"]["friction_model"] == "simplified"

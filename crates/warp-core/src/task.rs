@@ -47,16 +47,18 @@ pub const FINGER_ARMATURE: f64 = 0.001;
 /// keeps [`ContactConfig::default`]'s 120 Hz). Isaac's contacts are rigid (isaac-physx.md §2); rapier's are
 /// springs whose stiffness scales with the effective mass. At 120 Hz the saturated fingers wedge the object
 /// ≈ 1 cm deep and hold whatever the friction; at 2000 Hz rapier's sweeps no longer converge on a squeezed
-/// 20 g body and throw it. 600 Hz with [`SURFACE_FINGER_EFFORT`] holds the fingers 0.8 mm deep and best
-/// predicts Isaac's labels on half A (docs/fidelity.md, "Surface contacts are `challenge`'s defaults").
+/// 20 g body and throw it. 600 Hz with [`SURFACE_FINGER_EFFORT`] holds the fingers at the surface (0.1 mm
+/// deep) and best predicts Isaac's labels on half A (docs/fidelity.md, "Surface contacts are `challenge`'s
+/// defaults").
 pub const SURFACE_CONTACT_FREQUENCY: f64 = 600.0;
 
 /// Finger effort limit (N·m) in `challenge` (ours; Isaac's is 500 N·m, [`Drive::CHALLENGE_FINGER`], kept in
 /// `physical`). Rapier's contacts cannot resist a 500 N·m finger at the surface (4.6 mm deep at 600 Hz, 1.7 mm
-/// at 50 N·m); the squeeze's size barely decides whether a grasp holds while it is far above the object's
-/// weight, its direction and the friction do. 20 N·m is the substitute that keeps the contact at the surface,
-/// so that the contact geometry there, not a 1 cm wedge, decides the grasp (docs/fidelity.md).
-pub const SURFACE_FINGER_EFFORT: f64 = 20.0;
+/// at 50 N·m). From 1 to 20 N·m the effort leaves the prediction of Isaac's labels where it is; at 1 N·m (a
+/// ≈ 14 N fingertip force) the closing fingers are stopped by the object as Isaac's are instead of pushing it
+/// ahead of them, stay at its surface, and the object's mass and friction decide whether the grasp holds
+/// (docs/fidelity.md, "A 1 N·m grip").
+pub const SURFACE_FINGER_EFFORT: f64 = 1.0;
 
 /// The two readings of the challenge's physics (module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -57,12 +57,18 @@ fn recorded(n: usize, early_stop: bool) -> RolloutOptions {
 #[test]
 fn episodes_continued_from_cached_warmups_are_bitwise_those_from_scratch() {
     // Default physics, the challenge profile, and the two hand–object friction hooks (whose per-contact
-    // state the snapshot carries).
-    for cfg in [
-        "{}",
-        r#"{"profile": "challenge"}"#,
-        r#"{"contact": {"friction_anchors": true}}"#,
-        r#"{"contact": {"friction_creep": 0.0002}}"#,
+    // state the snapshot carries), with the least number of warm-ups that must end in hand–object contact
+    // (the snapshot's contacts matter). Challenge's 1 N·m fingers yield to the pressed box and leave it, so
+    // its contact case runs at a 20 N·m finger effort.
+    for (cfg, min_touching) in [
+        ("{}", 2),
+        (r#"{"profile": "challenge"}"#, 0),
+        (
+            r#"{"profile": "challenge", "hand_model": {"finger_drive": {"max_force": 20}}}"#,
+            2,
+        ),
+        (r#"{"contact": {"friction_anchors": true}}"#, 2),
+        (r#"{"contact": {"friction_creep": 0.0002}}"#, 2),
     ] {
         let mut scratch = engine(cfg);
         scratch.set_warmup_cache(0);
@@ -82,14 +88,13 @@ fn episodes_continued_from_cached_warmups_are_bitwise_those_from_scratch() {
             0,
             "{cfg}: capacity 0 simulates from scratch"
         );
-        // Warm-ups that end with hand–object contact (the snapshot's contacts matter): both pressed starts,
-        // or at least one of them where challenge's stiffer contacts push the box off the other.
+        // Warm-ups that end with hand–object contact: at least `min_touching` of the pressed starts.
         let touching = want
             .iter()
             .filter(|r| r.trace.as_ref().unwrap().contact[0][0] > 0.0)
             .count();
         assert!(
-            touching >= 2,
+            touching >= min_touching,
             "{cfg}: only {touching} warm-ups end with hand–object contact"
         );
 
