@@ -48,8 +48,8 @@ pub const FINGER_ARMATURE: f64 = 0.001;
 /// springs whose stiffness scales with the effective mass. At 120 Hz the saturated fingers wedge the object
 /// ≈ 1 cm deep and hold whatever the friction; at 2000 Hz rapier's sweeps no longer converge on a squeezed
 /// 20 g body and throw it. 600 Hz with [`SURFACE_FINGER_EFFORT`] holds the fingers at the surface (0.1 mm
-/// deep) and best predicts Isaac's labels on half A (docs/fidelity.md, "Surface contacts are `challenge`'s
-/// defaults").
+/// deep) and best predicts Isaac's labels on half A (docs/fidelity.md, "Surface contacts at a 20 N·m
+/// effort").
 pub const SURFACE_CONTACT_FREQUENCY: f64 = 600.0;
 
 /// Finger effort limit (N·m) in `challenge` (ours; Isaac's is 500 N·m, [`Drive::CHALLENGE_FINGER`], kept in
