@@ -246,18 +246,12 @@ def per_episode(states: Mapping[str, Any], hand_root: Sequence[float] = HAND_ROO
         out["closure_shift_mm"] = 1e3 * np.linalg.norm(s["obj_pos"][:, g] - s["obj_pos"][:, c], axis=-1)
         out["fingers_stopped_34"] = np.where(gap_g_ok, contact.mean(axis=1), np.nan)
         out["closure_lead_rad"] = closure_lead(s)  # (N, G − C, 6), NaN where the target did not move
-        wrist_angle = wrist_rotation_error(s)
+        # the hand base's rotation against its target's, R(q[3:6]) against R(target[3:6]) (N, T)
+        wrist_angle = rotation_angle(np.swapaxes(base_r, -1, -2) @ euler_xyz_to_matrix(s["target"][..., 3:6]))
         out["wrist_rotation_error_34_rad"] = wrist_angle[:, g]
         out["wrist_z_error_34_mm"] = 1e3 * (s["dof_pos"][:, g, 2] - s["target"][:, g, 2])
         out["wrist_rotation_error_lift_rad"] = np.median(wrist_angle[:, st : e + 1], axis=1)  # NaN if one is
     return out
-
-
-def wrist_rotation_error(states: Mapping[str, np.ndarray]) -> np.ndarray:
-    """(N, T) angle between the hand base's rotation and its target's, R(q[3:6]) against R(target[3:6]), rad."""
-    r = euler_xyz_to_matrix(np.asarray(states["dof_pos"])[..., 3:6])
-    r_target = euler_xyz_to_matrix(np.asarray(states["target"])[..., 3:6])
-    return rotation_angle(np.swapaxes(r, -1, -2) @ r_target)
 
 
 def closure_lead(states: Mapping[str, np.ndarray]) -> np.ndarray:
