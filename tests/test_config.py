@@ -129,8 +129,3 @@ def test_shipped_run_configs_load():
         iterations=cfg.train.iterations,
     )
     assert dataclasses.replace(challenge.train, **where) == cfg.train
-    # its hard-trained counterpart (issue 14 §3) differs in the training physics and the output folder only
-    hard = load_config(folder / "graspm3-challenge-hard.toml")
-    assert hard.train.dynamics == "hard" and challenge.train.dynamics == "easy"
-    assert hard.policy == challenge.policy and hard.ppo == challenge.ppo
-    assert dataclasses.replace(hard.train, dynamics="easy", out_dir=challenge.train.out_dir) == challenge.train

@@ -220,8 +220,10 @@ def test_falling_sigma_is_scheduled_not_learned(tmp_path, encoder_path):
     "fields, message",
     [
         ({"sigma_final": 0.1}, "sigma_decay_iterations >= 1"),
-        ({"sigma_final": -0.1, "sigma_decay_iterations": 5}, "policy.sigma_final must be >= 0"),
-        ({"sigma_final": float("nan"), "sigma_decay_iterations": 5}, "policy.sigma_final must be >= 0"),
+        ({"sigma_final": -0.1, "sigma_decay_iterations": 5}, "policy.sigma_final must be a non-negative finite"),
+        ({"sigma_final": float("nan"), "sigma_decay_iterations": 5}, r"policy.sigma_final .* got nan"),
+        ({"sigma_final": "0.1", "sigma_decay_iterations": 5}, r"policy.sigma_final .* got '0.1'"),
+        ({"sigma_final": True, "sigma_decay_iterations": 5}, r"policy.sigma_final .* got True"),
         ({"sigma_decay_iterations": -1}, "sigma_decay_iterations"),
     ],
 )
@@ -338,6 +340,17 @@ def test_cli_config_rules(full_run):
     args = parser.parse_args(["train", "--iterations", "0"])
     with pytest.raises(ValueError, match="train.iterations must be a positive integer"):
         _cli_config(args, None)
+    # the training physics is the config's unless the command line names it, and a resumed run keeps its own
+    assert _cli_config(parser.parse_args(["train"]), None).train.dynamics == "easy"
+    cfg = _cli_config(parser.parse_args(["train", "--dynamics", "mix", "--hard-share", "0.25"]), None).train
+    assert (cfg.dynamics, cfg.hard_share) == ("mix", 0.25)
+    with pytest.raises(ValueError, match=r"train.hard_share: expected a number in \[0, 1\], got 1.5"):
+        _cli_config(parser.parse_args(["train", "--dynamics", "mix", "--hard-share", "1.5"]), None)
+    with pytest.raises(SystemExit):  # argparse names the choices
+        parser.parse_args(["train", "--dynamics", "heavy"])
+    args = parser.parse_args(["train", "--resume", str(out / CHECKPOINT_FILE), "--dynamics", "hard"])
+    with pytest.raises(ValueError, match="--dynamics cannot change a resumed run"):
+        _cli_config(args, ckpt)
 
 
 def test_resumed_metrics_keep_exactly_the_checkpointed_rows(tmp_path):

@@ -151,8 +151,7 @@ class PolicyConfig:
             raise ConfigError(f"policy.activation: {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
         _positive_int(self, "projection_dim")
         _positive_float(self, "init_sigma")
-        if not (math.isfinite(self.sigma_final) and self.sigma_final >= 0.0):
-            raise ConfigError(f"policy.sigma_final must be >= 0 (0 = a learned σ), got {self.sigma_final!r}")
+        _nonneg_float(self, "sigma_final")  # 0 = a learned σ
         _nonneg_int(self, "sigma_decay_iterations")
         if self.sigma_final > 0.0 and self.sigma_decay_iterations == 0:
             raise ConfigError("policy.sigma_final > 0 needs policy.sigma_decay_iterations >= 1")
@@ -529,6 +528,12 @@ def _positive_float(obj: Any, name: str) -> None:
     v = getattr(obj, name)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
         raise ConfigError(f"{_section_name(obj)}.{name} must be a positive finite number, got {v!r}")
+
+
+def _nonneg_float(obj: Any, name: str) -> None:
+    v = getattr(obj, name)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        raise ConfigError(f"{_section_name(obj)}.{name} must be a non-negative finite number, got {v!r}")
 
 
 def _optional_positive_float(obj: Any, name: str) -> None:

@@ -54,7 +54,7 @@ import torch.distributed as dist
 from .. import _native
 from ..core import engine as engine_mod
 from ..core import paths
-from ..core.config import ConfigError, RunConfig, load_config
+from ..core.config import TRAIN_DYNAMICS, ConfigError, RunConfig, load_config
 from ..core.engine import EngineFactory
 from ..data import demo as demo_mod
 from ..data import shapes
@@ -631,6 +631,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="JSON",
         help="TaskConfig overrides for the engine, as `dexwarp replay --config` (train.task_config)",
     )
+    p.add_argument(
+        "--dynamics",
+        choices=TRAIN_DYNAMICS,
+        help="training physics (train.dynamics): easy, hard (every episode at the hard track's mass and friction "
+        "draws) or mix (a --hard-share of the episodes hard)",
+    )
+    p.add_argument(
+        "--hard-share", type=float, metavar="P", help="hard episodes' share with --dynamics mix (train.hard_share)"
+    )
     p.add_argument("--demo", metavar="JSON", help="demo file (train.demo)")
     p.add_argument("--encoder", metavar="PT", help="encoder weights (train.encoder)")
     p.add_argument("--hand", metavar="URDF", help="hand URDF (train.hand)")
@@ -677,6 +686,8 @@ def _cli_config(args: argparse.Namespace, resume: dict | None) -> RunConfig:
             "mesh_scale": args.mesh_scale,
             "mesh_up": args.mesh_up,
             "task_config": args.task_config,
+            "dynamics": args.dynamics,
+            "hard_share": args.hard_share,
         }
         given = [k for k, v in fixed.items() if v is not None]
         if given:
@@ -697,6 +708,8 @@ def _cli_config(args: argparse.Namespace, resume: dict | None) -> RunConfig:
         "mesh_scale": args.mesh_scale,
         "mesh_up": args.mesh_up,
         "task_config": args.task_config,
+        "dynamics": args.dynamics,
+        "hard_share": args.hard_share,
         "demo": args.demo,
         "encoder": args.encoder,
         "hand": args.hand,
