@@ -371,6 +371,8 @@ def test_exported_model_evaluates_like_its_checkpoint_and_cannot_be_resumed(chec
     assert (tmp_path / "model" / "config.toml").is_file() and (tmp_path / "model" / "metrics.csv").is_file()
     shipped = load_checkpoint(model, allow_model=True)
     assert shipped["format"] == MODEL_FORMAT and "ppo" not in shipped and "rng" not in shipped
+    # everything else evaluation reads travels with the model (the run's task-config overrides included)
+    assert set(load_checkpoint(path)) - set(shipped) == {"ppo", "rng"}
     with pytest.raises(ValueError, match="cannot be resumed"):
         load_checkpoint(model)
     parser = argparse.ArgumentParser()

@@ -138,6 +138,7 @@ MODEL_KEYS = (
     "encoder",
     "split",
     "data",
+    "task_config",
     "hand",
     "hand_path",
     "profile",
