@@ -2,12 +2,17 @@
 
 import dataclasses
 import math
+import re
+import shutil
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import dexwarp_rs
-from dexwarp_rs.core.config import ConfigError, PPOConfig, RunConfig, load_config
+from dexwarp_rs.core import paths
+from dexwarp_rs.core.config import PATH_FIELDS, ConfigError, PPOConfig, RunConfig, load_config
 
 
 def test_defaults_are_the_methods_constants():
@@ -53,6 +58,80 @@ def test_toml_round_trip(tmp_path):
     assert back.to_toml() == cfg.to_toml()
     assert back.train.mass is None and back.train.friction == 5.0 and isinstance(back.train.friction, float)
     assert RunConfig.from_dict(cfg.to_dict()) == cfg  # what a checkpoint stores: None as None
+
+
+def test_recorded_config_names_the_data_folder_by_reference(tmp_path, monkeypatch):
+    """A run on the shared data records its file fields as `$DEXWARP_DATA/...` (as typed, relative or absolute),
+    another machine's data folder resolves them, a user's own paths stay as typed."""
+    machine_a, machine_b = tmp_path / "a", tmp_path / "b"
+    (machine_a / "data" / "graspm3").mkdir(parents=True)
+    monkeypatch.setenv("DEXWARP_DATA", str(machine_a / "data"))
+    monkeypatch.chdir(machine_a)
+    cfg = RunConfig()
+    cfg.train.meshdata = "data/graspm3/meshdata"  # relative to the working directory, as typed
+    cfg.train.trajectories = str(machine_a / "data" / "graspm3" / "trajectories")
+    cfg.train.demo = "mine/demo.json"  # the user's own file
+    cfg.train.task_config = str(tmp_path / "physics.json")
+    cfg.train.meshes = ("data/meshes/cup.obj", "mine/mug.obj")
+    cfg.evaluate.meshes = (str(machine_a / "data" / "meshes" / "bowl.stl"),)
+    rec = cfg.recorded()
+    assert rec.train.meshdata == "$DEXWARP_DATA/graspm3/meshdata"
+    assert rec.train.trajectories == "$DEXWARP_DATA/graspm3/trajectories"
+    assert rec.train.demo == "mine/demo.json" and rec.train.task_config == str(tmp_path / "physics.json")
+    assert rec.train.meshes == ("$DEXWARP_DATA/meshes/cup.obj", "mine/mug.obj")
+    assert rec.evaluate.meshes == ("$DEXWARP_DATA/meshes/bowl.stl",)
+    assert rec.train.encoder == rec.train.hand == ""  # "" (the built-in default) stays ""
+    assert str(machine_a) not in rec.to_toml() and 'meshdata = "$DEXWARP_DATA/graspm3/meshdata"' in rec.to_toml()
+    assert cfg.train.meshdata == "data/graspm3/meshdata"  # recorded() copies, the run's config is unchanged
+
+    # on machine B the references name B's data folder
+    (tmp_path / "run.toml").write_text(rec.to_toml())
+    shutil.copytree(machine_a / "data", machine_b / "data")
+    monkeypatch.setenv("DEXWARP_DATA", str(machine_b / "data"))
+    monkeypatch.chdir(machine_b)
+    data_b = (machine_b / "data").resolve()
+    for back in (load_config(tmp_path / "run.toml"), RunConfig.from_dict(rec.to_dict())):
+        assert back.train.meshdata == str(data_b / "graspm3" / "meshdata")
+        assert back.train.meshes == (str(data_b / "meshes" / "cup.obj"), "mine/mug.obj")
+        assert back.evaluate.meshes == (str(data_b / "meshes" / "bowl.stl"),)
+        assert back.train.demo == "mine/demo.json"
+        assert back.recorded() == rec  # and record back to the same references
+
+    # with no data folder a reference stays as written, and the folder's reader names it
+    monkeypatch.delenv("DEXWARP_DATA")
+    monkeypatch.setattr(paths, "repo_root", lambda: tmp_path / "clone")
+    bare = RunConfig.from_dict(rec.to_dict())
+    assert bare.train.meshdata == "$DEXWARP_DATA/graspm3/meshdata"
+    from dexwarp_rs.data.episodes import load_training_data
+
+    with pytest.raises(FileNotFoundError, match=re.escape("$DEXWARP_DATA/graspm3")):
+        load_training_data(bare.train.meshdata, bare.train.trajectories)
+
+
+def test_path_fields_are_the_configs_string_path_fields():
+    # every field PATH_FIELDS names exists and holds a path or paths (a renamed field must not drop out)
+    cfg = RunConfig()
+    for section, key in PATH_FIELDS:
+        value = getattr(getattr(cfg, section), key)
+        assert value in ("", ()), (section, key, value)
+    assert {k for _, k in PATH_FIELDS} >= {"meshdata", "trajectories", "demo", "encoder", "hand", "meshes"}
+
+
+_SEGMENT = st.text(alphabet="abcxyz_-.0123456789", min_size=1, max_size=8).filter(lambda s: s not in (".", ".."))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(_SEGMENT, min_size=1, max_size=4))
+def test_data_references_round_trip(tmp_path_factory, segments):
+    data = tmp_path_factory.mktemp("data")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DEXWARP_DATA", str(data))
+        inside = data.joinpath(*segments)
+        ref = paths.data_ref(str(inside))
+        assert ref == "$DEXWARP_DATA/" + "/".join(segments)
+        assert Path(paths.resolve_data_ref(ref)) == inside.resolve()
+        outside = str(data.parent / "elsewhere" / Path(*segments))
+        assert paths.data_ref(outside) == outside and paths.resolve_data_ref(outside) == outside
 
 
 def test_partial_file_keeps_defaults_and_int_is_accepted_as_float(tmp_path):

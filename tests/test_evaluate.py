@@ -1,6 +1,7 @@
 """`dexwarp eval`: track physics, summaries, chunking invariance, the no-warp baseline and the report files."""
 
 import argparse
+import copy
 import csv
 import json
 import shutil
@@ -12,7 +13,7 @@ import torch
 
 from _support import absolute_paths, write_test_demo
 from dexwarp_rs.core import paths
-from dexwarp_rs.core.config import EncoderConfig, EvalConfig, PolicyConfig, PretrainConfig, RunConfig
+from dexwarp_rs.core.config import EncoderConfig, EvalConfig, PolicyConfig, PretrainConfig, RunConfig, load_config
 from dexwarp_rs.data.episodes import load_training_data
 from dexwarp_rs.learn.checkpoint import CHECKPOINT_FILE, demo_from_record, load_checkpoint, recorded_file
 from dexwarp_rs.learn.encoder import EmbeddingCache, load_encoder, pretrain, save_encoder
@@ -375,6 +376,7 @@ def test_exported_model_evaluates_like_its_checkpoint_and_cannot_be_resumed(chec
     assert set(load_checkpoint(path)) - set(shipped) == {"ppo", "rng"}
     with pytest.raises(ValueError, match="cannot be resumed"):
         load_checkpoint(model)
+    assert (tmp_path / "model" / "config.toml").read_text() == RunConfig.from_dict(shipped["config"]).to_toml()
     parser = argparse.ArgumentParser()
     evaluate_mod.register(parser.add_subparsers())
     reports = []
@@ -403,6 +405,31 @@ def test_exported_model_evaluates_like_its_checkpoint_and_cannot_be_resumed(chec
         reports.append(json.loads(out.read_text()))
     for key in ("easy", "no_warp_baseline", "per_object"):
         assert reports[0][key] == reports[1][key]
+
+
+def test_export_records_data_paths_by_reference(checkpoint, tmp_path, monkeypatch):
+    """A checkpoint whose config holds the data folder's absolute path (as written before references) exports
+    a model and config.toml that name it `$DEXWARP_DATA/...`, and the model loads it back on this machine."""
+    from dexwarp_rs.learn.checkpoint import export_model
+
+    ckpt, _ = checkpoint
+    data = tmp_path / "data"
+    (data / "graspm3").mkdir(parents=True)
+    monkeypatch.setenv("DEXWARP_DATA", str(data))
+    old = copy.deepcopy(ckpt)
+    old["config"]["train"]["meshdata"] = str(data / "graspm3" / "meshdata")
+    old["config"]["train"]["trajectories"] = str(data / "graspm3" / "trajectories")
+    (tmp_path / "run").mkdir()
+    torch.save(old, tmp_path / "run" / CHECKPOINT_FILE)
+    model = export_model(tmp_path / "run" / CHECKPOINT_FILE, tmp_path / "model")
+    shipped = load_checkpoint(model, allow_model=True)
+    assert shipped["config"]["train"]["meshdata"] == "$DEXWARP_DATA/graspm3/meshdata"
+    text = (tmp_path / "model" / "config.toml").read_text()
+    assert 'trajectories = "$DEXWARP_DATA/graspm3/trajectories"' in text and str(tmp_path) not in text
+    assert str(data) not in str(shipped["config"])
+    back = load_config(tmp_path / "model" / "config.toml")
+    assert back.train.meshdata == str(data.resolve() / "graspm3" / "meshdata")
+    assert RunConfig.from_dict(shipped["config"]) == back
 
 
 def test_shipped_graspm3_model_is_complete():

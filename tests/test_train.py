@@ -3,6 +3,7 @@
 import copy
 import csv
 import dataclasses
+import math
 import shutil
 from pathlib import Path
 
@@ -157,7 +158,7 @@ def test_run_writes_its_outputs(full_run):
     assert list(rows[0]) == list(CSV_FIELDS) and [r["iteration"] for r in rows] == ["1", "2", "3", "4"]
     assert (out / "success.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert any(p.name.startswith("events.out.tfevents") for p in (out / "tb").iterdir())
-    assert (out / "config.toml").read_text() == trainer.cfg.to_toml()
+    assert (out / "config.toml").read_text() == trainer.cfg.recorded().to_toml()
     assert not [p for p in out.iterdir() if ".tmp" in p.name]  # atomic writes leave no temporaries
 
 
@@ -264,7 +265,7 @@ def test_checkpoint_is_portable_and_resumes_on_another_machine(encoder_path, tmp
     shutil.copytree(encoder_path[0].parent, machine_a / "data" / "encoder")
     shutil.copy(encoder_path[2], machine_a / "data" / "demo.json")
     monkeypatch.setenv("DEXWARP_DATA", str(machine_a / "data"))
-    monkeypatch.chdir(machine_a)  # relative config paths: the config records what the user typed
+    monkeypatch.chdir(machine_a)  # relative config paths inside the data folder: recorded as references
     cfg = tiny_config(
         Path("run"), (Path("data/encoder/pointnet_encoder.pt"), encoder_path[1], Path("data/demo.json")), 1
     )
@@ -276,13 +277,21 @@ def test_checkpoint_is_portable_and_resumes_on_another_machine(encoder_path, tmp
     assert ckpt["demo"]["path"] == "$DEXWARP_DATA/demo.json"
     assert ckpt["data"] == {"meshdata": "assets/objects/meshdata", "trajectories": "assets/objects/episodes"}
     assert recorded_file(ckpt["hand_path"]).resolve() == Path(trainer.hand_path).resolve()
+    recorded = ckpt["config"]["train"]
+    assert (recorded["encoder"], recorded["demo"]) == (
+        "$DEXWARP_DATA/encoder/pointnet_encoder.pt",
+        "$DEXWARP_DATA/demo.json",
+    )
+    assert 'demo = "$DEXWARP_DATA/demo.json"' in (Path("run") / "config.toml").read_text()
 
     shutil.copytree(machine_a / "data", machine_b / "data")
     shutil.rmtree(machine_a / "data")  # nothing of machine A is left to fall back on
     monkeypatch.setenv("DEXWARP_DATA", str(machine_b / "data"))
     monkeypatch.chdir(machine_b)
     cfg = RunConfig.from_dict(ckpt["config"])
-    cfg.train.encoder = ""  # the config's own path named machine A's file: the checkpoint's record must find it
+    # the config's own data paths name machine B's files
+    assert Path(cfg.train.encoder) == (machine_b / "data" / "encoder" / "pointnet_encoder.pt").resolve()
+    cfg.train.encoder = ""  # and without it the checkpoint's record finds the encoder
     cfg.train.iterations = 2
     resumed = Trainer(cfg, resume=ckpt, progress=False)
     assert Path(resumed.demo_path) == machine_b / "data" / "demo.json"
@@ -351,6 +360,63 @@ def test_cli_config_rules(full_run):
     args = parser.parse_args(["train", "--resume", str(out / CHECKPOINT_FILE), "--dynamics", "hard"])
     with pytest.raises(ValueError, match="--dynamics cannot change a resumed run"):
         _cli_config(args, ckpt)
+    args = parser.parse_args(["train", "--resume", str(out / CHECKPOINT_FILE), "--init-from", str(out)])
+    with pytest.raises(ValueError, match="--init-from cannot change a resumed run"):
+        _cli_config(args, ckpt)
+    assert _cli_config(parser.parse_args(["train", "--init-from", str(out)]), None).train.init_from == str(out)
+
+
+def test_init_from_starts_a_new_run_from_a_models_weights(full_run, encoder_path, tmp_path, caplog):
+    """Fine-tuning: a new run (iteration 0, its own optimiser, lr and σ schedule) whose actor and critic start
+    as the source's; a model folder works as a checkpoint does; foreign encoders and networks are refused."""
+    from dexwarp_rs.learn.checkpoint import export_model
+
+    out, source, _ = full_run
+    model = export_model(out / CHECKPOINT_FILE, tmp_path / "model")
+    cfg = tiny_config(tmp_path / "tuned", encoder_path, 2)
+    cfg.train.init_from = str(model.parent)  # the folder: its model.pt
+    cfg.policy.sigma_final, cfg.policy.sigma_decay_iterations = 0.05, 1
+    tuned = Trainer(cfg, progress=False)
+    assert tuned.iteration == 0 and tuned.ppo.lr == cfg.ppo.lr_init
+    theirs = source.policy.state_dict()
+    assert all(torch.equal(v, theirs[k]) for k, v in tuned.policy.state_dict().items())
+    fresh = Trainer(tiny_config(tmp_path / "fresh", encoder_path, 1), progress=False)
+    assert not all(torch.equal(v, theirs[k]) for k, v in fresh.policy.state_dict().items())
+    tuned.run()
+    ckpt = load_checkpoint(tmp_path / "tuned" / CHECKPOINT_FILE)
+    assert ckpt["iteration"] == 2 and ckpt["config"]["train"]["init_from"] == str(model.parent)
+    # the new run's σ schedule, not the source's σ: iteration 1's batch was sampled at sigma_final
+    assert math.isclose(float(torch.exp(tuned.policy.log_std).mean()), 0.05, rel_tol=1e-6)
+    # a resumed fine-tuning run continues from its own checkpoint, not from the source again
+    cfg2 = RunConfig.from_dict(ckpt["config"])
+    cfg2.train.iterations = 3
+    resumed = Trainer(cfg2, resume=ckpt, progress=False)
+    assert all(torch.equal(v, ckpt["policy"][k]) for k, v in resumed.policy.state_dict().items())
+
+    other = tiny_config(tmp_path / "wide", encoder_path, 1)
+    other.train.init_from = str(model)
+    other.policy = dataclasses.replace(other.policy, hidden_sizes=(16, 16))
+    with pytest.raises(
+        ValueError, match=r"networks differ from this run's \[policy\] in hidden_sizes \(\(32, 32\) vs \(16, 16\)\)"
+    ):
+        Trainer(other, progress=False)
+    foreign = copy.deepcopy(load_checkpoint(model, allow_model=True))
+    foreign["demo"]["identity"] = "another demo"
+    torch.save(foreign, tmp_path / "other_demo.pt")
+    warned = tiny_config(tmp_path / "warned", encoder_path, 1)
+    warned.train.init_from = str(tmp_path / "other_demo.pt")
+    with caplog.at_level("WARNING", logger="dexwarp_rs.learn.train"):
+        Trainer(warned, progress=False)
+    assert "trained on another demo than this run's" in caplog.text
+    foreign["encoder"]["identity"] = "0" * 64
+    torch.save(foreign, tmp_path / "foreign.pt")
+    bad = tiny_config(tmp_path / "bad", encoder_path, 1)
+    bad.train.init_from = str(tmp_path / "foreign.pt")
+    with pytest.raises(ValueError, match="trained with encoder 000000000000, this run uses"):
+        Trainer(bad, progress=False)
+    bad.train.init_from = str(tmp_path / "missing.pt")
+    with pytest.raises(FileNotFoundError, match="missing.pt"):
+        Trainer(bad, progress=False)
 
 
 def test_resumed_metrics_keep_exactly_the_checkpointed_rows(tmp_path):

@@ -6,7 +6,9 @@ them from these dataclasses and never repeat a number. "§n" refers to ``../shar
 
 A TOML file holds up to one table per dataclass (``[encoder]``, ``[pretrain]``, ``[policy]``,
 ``[ppo]``, ``[train]``, ``[evaluate]``); a missing table or key keeps its default, an unknown one is
-an error that names it. ``RunConfig.to_toml()`` writes a file that loads back to an equal config.
+an error that names it. ``RunConfig.to_toml()`` writes a file that loads back to an equal config. A file
+field may name the reference data as ``$DEXWARP_DATA/<rel>`` (``PATH_FIELDS``); loading resolves it on this
+machine, and ``RunConfig.recorded()`` is the config as checkpoints write it, with such references.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from . import paths
 from .engine import COMMAND_DIM
 
 __all__ = [
@@ -64,6 +67,22 @@ REWARD_KINDS = ("success", "held", "success_and_held")  # §3: train on success 
 # The physics of training episodes (ours, issue 14 §3; the paper trained on the easy track only, §6).
 TRAIN_DYNAMICS = ("easy", "hard", "mix")
 KL_ESTIMATORS = ("analytic", "k3")
+
+
+# The fields that name files or folders (section, key). A config may give any of them as a
+# `$DEXWARP_DATA/<rel>` reference (the data folder on the machine that reads it, core/paths.py); recorded
+# configs write paths inside the data folder so (`RunConfig.recorded`).
+PATH_FIELDS = (
+    ("train", "meshdata"),
+    ("train", "trajectories"),
+    ("train", "demo"),
+    ("train", "encoder"),
+    ("train", "init_from"),
+    ("train", "hand"),
+    ("train", "task_config"),
+    ("train", "meshes"),
+    ("evaluate", "meshes"),
+)
 
 
 class ConfigError(ValueError):
@@ -222,6 +241,9 @@ class TrainConfig:
     split_seed: int = -1
     demo: str = ""  # "" = assets/demo/builtin_demo.json
     encoder: str = ""  # "" = assets/encoder/pointnet_encoder.pt
+    # A model or checkpoint whose actor and critic weights the run starts from (fine-tuning: other objects,
+    # physics or a σ schedule); "" = freshly initialised. Iteration, optimiser and lr are the new run's own.
+    init_from: str = ""
     # "" = the hand the demo was verified with (method.md §1), else paths.resolve_hand's default
     # (official URDF if present, else the built-in hand).
     hand: str = ""
@@ -368,6 +390,21 @@ class RunConfig:
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return {f.name: _section_to_dict(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
+    def recorded(self) -> RunConfig:
+        """This config as checkpoints and a run's config.toml record it: the file fields (`PATH_FIELDS`)
+        inside the reference-data folder as `$DEXWARP_DATA/...` references (`paths.data_ref`), so a model
+        shipped to another machine names the data it was trained on there; `from_dict` resolves them."""
+        return self._map_paths(paths.data_ref)
+
+    def _map_paths(self, fn: typing.Callable[[str], str]) -> RunConfig:
+        out = self
+        for section, key in PATH_FIELDS:
+            sec = getattr(out, section)
+            value = getattr(sec, key)
+            new = tuple(fn(v) for v in value) if isinstance(value, tuple) else fn(value)
+            out = dataclasses.replace(out, **{section: dataclasses.replace(sec, **{key: new})})
+        return out
+
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> RunConfig:
         if not isinstance(data, dict):
@@ -379,7 +416,8 @@ class RunConfig:
                 raise ConfigError(f"{source}: unknown section '{name}' (known: {', '.join(sections)})")
             section_type = typing.get_type_hints(cls)[name]
             kwargs[name] = _section_from_dict(section_type, value, name, source)
-        cfg = cls(**kwargs)
+        # `$DEXWARP_DATA/...` references (recorded configs) name the files on this machine.
+        cfg = cls(**kwargs)._map_paths(paths.resolve_data_ref)
         try:
             return cfg.validate()
         except ConfigError as e:

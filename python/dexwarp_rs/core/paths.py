@@ -164,6 +164,26 @@ def portable(path: str | os.PathLike[str]) -> str:
     return str(resolved)
 
 
+def data_ref(path: str) -> str:
+    """``path`` as a ``$DEXWARP_DATA/<rel>`` reference when it lies inside the reference-data folder (relative
+    paths taken from the working directory, as typed), else unchanged; "" stays "". What recorded configs hold
+    for their file fields (``RunConfig.recorded``): a run on the shared data names it the same way on every
+    machine, while a user's own paths keep the meaning they were typed with."""
+    if not path:
+        return path
+    ref = portable(path)
+    return ref if ref == DATA_REF or ref.startswith(DATA_REF + "/") else path
+
+
+def resolve_data_ref(text: str) -> str:
+    """A ``$DEXWARP_DATA/<rel>`` reference as the path on this machine; any other text unchanged, and the
+    reference unchanged where there is no data folder (the reader's "does not exist" error then names it)."""
+    if not (text == DATA_REF or text.startswith(DATA_REF + "/")):
+        return text
+    here = resolve_ref(text)
+    return text if here is None else str(here)
+
+
 def portable_label(label: str) -> str:
     """A label of the form ``"what (/absolute/path)"`` (hand labels, object-set sources) with its path made
     ``portable``; any other label unchanged."""

@@ -19,6 +19,7 @@ from typing import Any
 import torch
 
 from ..core import paths
+from ..core.config import RunConfig
 from ..data import demo as demo_mod
 from ..data.demo import Demo
 
@@ -30,6 +31,7 @@ __all__ = [
     "demo_record",
     "demo_from_record",
     "atomic_torch_save",
+    "atomic_write_text",
     "checkpoint_file",
     "load_checkpoint",
     "recorded_file",
@@ -83,6 +85,14 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """A text file written through a temporary file and `os.replace`, as `atomic_torch_save` writes."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
     os.replace(tmp, path)
 
 
@@ -145,20 +155,25 @@ MODEL_KEYS = (
     "world_size",
     "versions",
 )
-# The run's files shipped next to an exported model.
-RUN_FILES = ("config.toml", "metrics.csv", "success.png", "train.log")
+# The run's files shipped next to an exported model (its config.toml is written from the checkpoint's config).
+RUN_FILES = ("metrics.csv", "success.png", "train.log")
 
 
 def export_model(checkpoint: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> Path:
     """Write `out_dir/model.pt` (the checkpoint's weights and records without optimiser and RNG states: a
-    third of the size) and copy the run's config, metrics, curve and log beside it."""
+    third of the size) and `config.toml`, and copy the run's metrics, curve and log beside it. The config is
+    written as recorded configs are (`RunConfig.recorded`: data paths as `$DEXWARP_DATA` references), also
+    for a checkpoint whose config still holds the data folder's absolute path."""
     ckpt = load_checkpoint(checkpoint)
     model = {k: ckpt[k] for k in MODEL_KEYS if k in ckpt}
+    cfg = RunConfig.from_dict(ckpt["config"], source=f"checkpoint {checkpoint}").recorded()
+    model["config"] = cfg.to_dict()
     model["format"] = MODEL_FORMAT
     model["exported_from"] = {"checkpoint": Path(checkpoint).name, "iteration": int(ckpt["iteration"])}
     out = Path(out_dir)
     path = out / MODEL_FILE
     atomic_torch_save(model, path)
+    atomic_write_text(out / "config.toml", cfg.to_toml())
     run_dir = Path(checkpoint).resolve().parent
     for name in RUN_FILES:
         if (run_dir / name).is_file():

@@ -72,6 +72,8 @@ from .checkpoint import (
     CHECKPOINT_FILE,
     CHECKPOINT_FORMAT,
     atomic_torch_save,
+    atomic_write_text,
+    checkpoint_file,
     demo_from_record,
     demo_record,
     export_model,
@@ -282,6 +284,8 @@ class Trainer:
         self.iteration = 0
         if resume is not None:
             self._restore(resume)
+        elif tc.init_from:
+            self._init_from(tc.init_from)
         if lr_override is not None:
             self.ppo.set_lr(lr_override)
         per_rank = len(self._episodes(self.iteration))
@@ -290,6 +294,32 @@ class Trainer:
                 "train.warmup_cache = %d < %d episodes per iteration: part of the warm-ups are simulated twice",
                 tc.warmup_cache,
                 per_rank,
+            )
+
+    def _init_from(self, source: str) -> None:
+        """Start from the actor and critic of a model or checkpoint (train.init_from). Its encoder must be this
+        run's (the projection reads its embedding) and its [policy] networks this run's shape; a model trained
+        on another demo is warned about (its warps edit that demo)."""
+        path = checkpoint_file(source)
+        init = load_checkpoint(path, allow_model=True)
+        if init["encoder"]["identity"] != self.encoder.identity:
+            raise ValueError(
+                f"train.init_from {source}: trained with encoder {init['encoder']['identity'][:12]}, this run uses "
+                f"{self.encoder.identity[:12]} ({self.encoder.source})"
+            )
+        theirs = RunConfig.from_dict(init["config"], source=f"train.init_from {source}").policy
+        mine = self.cfg.policy
+        shape = ("hidden_sizes", "activation", "projection_dim", "shared_projection")
+        differ = [k for k in shape if getattr(theirs, k) != getattr(mine, k)]
+        if differ:
+            raise ValueError(
+                f"train.init_from {source}: its networks differ from this run's [policy] in "
+                + ", ".join(f"{k} ({getattr(theirs, k)!r} vs {getattr(mine, k)!r})" for k in differ)
+            )
+        self.policy.load_state_dict(init["policy"])
+        if init["demo"]["identity"] != self.demo.identity():
+            log.warning(
+                "train.init_from %s was trained on another demo than this run's: its warps edit that one", source
             )
 
     def _restore(self, ckpt: dict) -> None:
@@ -411,7 +441,7 @@ class Trainer:
             "ppo": self.ppo.state_dict(),
             "lr": self.ppo.lr,
             "rng": states,
-            "config": self.cfg.to_dict(),
+            "config": self.cfg.recorded().to_dict(),  # data paths as $DEXWARP_DATA references
             "demo": demo_record(self.demo, self.demo_path),
             # Files as paths.portable references (checkpoints and models are shipped; readers resolve_ref them).
             "encoder": {
@@ -451,7 +481,7 @@ class Trainer:
             # Temporaries of a run killed while writing (atomic writes never leave a half file in place).
             for stale in (*self.out_dir.glob(f".{CHECKPOINT_FILE}.tmp*"), *self.out_dir.glob(".*.tmp")):
                 stale.unlink(missing_ok=True)
-            _atomic_write_text(self.out_dir / "config.toml", self.cfg.to_toml())
+            atomic_write_text(self.out_dir / "config.toml", self.cfg.recorded().to_toml())
         history: list[dict[str, float]] = []
         bar = tqdm(total=tc.iterations, initial=self.iteration, desc="train", unit="it", disable=not self.progress)
         try:
@@ -473,12 +503,6 @@ class Trainer:
             bar.close()
             logger.close()
         return history
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def _resumed_rows(csv_path: Path, start_iteration: int) -> list[dict[str, str]]:
@@ -641,6 +665,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--hard-share", type=float, metavar="P", help="hard episodes' share with --dynamics mix (train.hard_share)"
     )
     p.add_argument("--demo", metavar="JSON", help="demo file (train.demo)")
+    p.add_argument(
+        "--init-from",
+        metavar="MODEL",
+        help="start from a model's or checkpoint's policy weights, a new run (train.init_from; fine-tuning)",
+    )
     p.add_argument("--encoder", metavar="PT", help="encoder weights (train.encoder)")
     p.add_argument("--hand", metavar="URDF", help="hand URDF (train.hand)")
     p.add_argument("--seed", type=int, help="train.seed")
@@ -654,8 +683,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e = subparsers.add_parser(
         "export-model",
         help="write a run's checkpoint as a model to ship (weights, config, log; no optimiser state)",
-        description="Write OUT/model.pt from a training checkpoint (without optimiser and RNG states) and copy the run's "
-        "config.toml, metrics.csv, success.png and train.log beside it. `dexwarp eval --checkpoint OUT/model.pt` evaluates it.",
+        description="Write OUT/model.pt from a training checkpoint (without optimiser and RNG states) and its config.toml "
+        "(data folders as $DEXWARP_DATA references), and copy the run's metrics.csv, success.png and train.log beside it. `dexwarp eval --checkpoint OUT/model.pt` evaluates it.",
     )
     e.add_argument("checkpoint", metavar="CHECKPOINT", help="a run's checkpoint.pt")
     e.add_argument("out", metavar="OUT", help="folder to write (created)")
@@ -688,6 +717,7 @@ def _cli_config(args: argparse.Namespace, resume: dict | None) -> RunConfig:
             "task_config": args.task_config,
             "dynamics": args.dynamics,
             "hard_share": args.hard_share,
+            "init_from": args.init_from,
         }
         given = [k for k, v in fixed.items() if v is not None]
         if given:
@@ -711,6 +741,7 @@ def _cli_config(args: argparse.Namespace, resume: dict | None) -> RunConfig:
         "dynamics": args.dynamics,
         "hard_share": args.hard_share,
         "demo": args.demo,
+        "init_from": args.init_from,
         "encoder": args.encoder,
         "hand": args.hand,
         "seed": args.seed,
