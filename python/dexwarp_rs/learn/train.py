@@ -764,10 +764,11 @@ def _run_train(args: argparse.Namespace) -> int:
                 hard = f"mass U{list(ec.hard_mass_range)} kg, friction U{list(ec.hard_friction_range)}"
                 share = "every episode" if tc.dynamics == "hard" else f"{tc.hard_share:.0%} of the episodes"
                 physics += f"; dynamics {tc.dynamics}: {share} at {hard}"
+            init = f", weights of {tc.init_from}" if tc.init_from and resume is None else ""
             print(
                 f"dexwarp train: {len(trainer.data.train)} objects × {tc.envs_per_object} envs = "
                 f"{len(trainer.data.train) * tc.envs_per_object} episodes per iteration on {trainer.world_size} rank(s), "
-                f"{tc.iterations} iterations (from {trainer.iteration}); held out: {', '.join(trainer.data.held_out) or 'none'}\n"
+                f"{tc.iterations} iterations (from {trainer.iteration}{init}); held out: {', '.join(trainer.data.held_out) or 'none'}\n"
                 f"  hand: {trainer.hand_label}; profile {trainer.profile}; {physics}; demo: {paths.portable(trainer.demo_path)}; "
                 f"encoder {trainer.encoder.identity[:12]} ({paths.portable(trainer.encoder.source)}); lr {trainer.ppo.lr:.2e}; out: {tc.out_dir}"
             )
