@@ -376,7 +376,9 @@ def test_exported_model_evaluates_like_its_checkpoint_and_cannot_be_resumed(chec
     assert set(load_checkpoint(path)) - set(shipped) == {"ppo", "rng"}
     with pytest.raises(ValueError, match="cannot be resumed"):
         load_checkpoint(model)
-    assert (tmp_path / "model" / "config.toml").read_text() == RunConfig.from_dict(shipped["config"]).to_toml()
+    assert (tmp_path / "model" / "config.toml").read_text() == RunConfig.from_dict(
+        shipped["config"]
+    ).recorded().to_toml()
     parser = argparse.ArgumentParser()
     evaluate_mod.register(parser.add_subparsers())
     reports = []
