@@ -131,6 +131,11 @@ ASSETS_REF = "assets"
 DATA_REF = "$" + DATA_ENV
 
 
+def is_data_ref(text: str) -> bool:
+    """Whether ``text`` is a ``$DEXWARP_DATA/...`` reference (or the data folder itself)."""
+    return text == DATA_REF or text.startswith(DATA_REF + "/")
+
+
 def _relative_to(path: Path, folder: Path | None) -> str | None:
     if folder is None:
         return None
@@ -154,7 +159,7 @@ def portable(path: str | os.PathLike[str]) -> str:
     ``$DEXWARP_DATA/<rel>`` inside the data folder, ``<rel>`` inside the checkout, else the absolute path.
     A ``$DEXWARP_DATA/...`` reference is returned unchanged."""
     text = os.fspath(path)
-    if text == DATA_REF or text.startswith(DATA_REF + "/"):
+    if is_data_ref(text):
         return text
     resolved = Path(text).expanduser().resolve()
     for folder, prefix in ((_quiet(assets_dir), ASSETS_REF), (_quiet(data_dir), DATA_REF), (repo_root(), "")):
@@ -172,13 +177,13 @@ def data_ref(path: str) -> str:
     if not path:
         return path
     ref = portable(path)
-    return ref if ref == DATA_REF or ref.startswith(DATA_REF + "/") else path
+    return ref if is_data_ref(ref) else path
 
 
 def resolve_data_ref(text: str) -> str:
     """A ``$DEXWARP_DATA/<rel>`` reference as the path on this machine; any other text unchanged, and the
     reference unchanged where there is no data folder (the reader's "does not exist" error then names it)."""
-    if not (text == DATA_REF or text.startswith(DATA_REF + "/")):
+    if not is_data_ref(text):
         return text
     here = resolve_ref(text)
     return text if here is None else str(here)
@@ -197,7 +202,7 @@ def resolve_ref(ref: str | os.PathLike[str]) -> Path | None:
     """The file a reference of ``portable`` names on this machine; None for a ``$DEXWARP_DATA/...`` reference
     where there is no data folder. Whether the file exists is the caller's business."""
     text = os.fspath(ref)
-    if text == DATA_REF or text.startswith(DATA_REF + "/"):
+    if is_data_ref(text):
         data = data_dir()
         return None if data is None else data / text[len(DATA_REF) + 1 :]
     path = Path(text).expanduser()
